@@ -103,3 +103,19 @@ def test_subprocess_exit_code_and_one_line(tmp_path):
     assert p.returncode == 2
     assert p.stderr.strip().splitlines() == [p.stderr.strip()]
     assert "active.mass" in p.stderr and "greater than 0" in p.stderr
+
+
+def test_kernel_cache_digest_covers_the_kernel_sources_only():
+    from pathlib import Path
+
+    import sdhs
+    from sdhs._kernel_cache import kernel_sources
+
+    pkg = Path(sdhs.__file__).resolve().parent
+    names = {str(p.relative_to(pkg)) for p in kernel_sources(pkg)}
+    # the kernels' modules and the pure modules whose constants they freeze
+    for must in ("dynamics/two_body.py", "dynamics/layout.py", "mechanism/slots.py", "mechanism/probe_cone.py",
+                 "units/kernels.py", "platform/kinematics.py"):
+        assert must in names, must
+    # nothing that only Python code reads
+    assert not any(n.startswith(("monitor/", "cli/", "report/")) for n in names), sorted(names)

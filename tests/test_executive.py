@@ -175,6 +175,10 @@ def test_real_clock_injected_delays_counters():
     assert 0.5 * RP <= rec.wake_latency_ns[21] < 0.9 * RP
     assert 0.1 * RP <= rec.wake_latency_ns[33] < 0.6 * RP
     assert rec.start_ns[30] + rec.compute_ns[30] >= 31 * RP // 10 + 30 * RP
+    # the delays are busy waits: the steps' own CPU time, so both overruns count as caused by compute
+    assert rec.cpu_ns[20] >= 1.2 * RP and rec.cpu_ns[30] >= 2.8 * RP
+    assert rec.cpu_ns[10] <= rec.compute_ns[10] + 1_000_000
+    assert summary["overruns_by_compute"] == 2 and summary["cpu_ns"]["count"] == summary["ticks_run"]
     # never early: every tick starts at or after its release time
     ran = rec.ran
     assert np.all(rec.start_ns[ran] >= np.flatnonzero(ran) * RP)
@@ -412,3 +416,24 @@ def test_hybrid_wait_never_returns_early():
         wait(d)
         worst_early = min(worst_early, time.monotonic_ns() - d)
     assert worst_early >= 0
+
+
+def test_overrun_by_a_sleeping_step_is_not_counted_as_compute():
+    """A step that is descheduled (here: sleeps) past its slot overruns, but its CPU time is small:
+    not an overrun of our own compute."""
+    ex = Executive(ExecutiveConfig(period_ns=RP, os_tuning=RT), 10)
+
+    def step(k):
+        if k == 4:
+            time.sleep(1.5 * RP * 1e-9)
+
+    summary = ex.run(step)
+    assert summary["overruns"] == 1 and summary["overruns_by_compute"] == 0
+    assert ex.record.cpu_ns[4] < 0.5 * RP <= ex.record.compute_ns[4]
+
+
+def test_start_at_an_absolute_time():
+    t_start = time.monotonic_ns() + 30_000_000
+    ex = Executive(ExecutiveConfig(period_ns=RP, os_tuning=RT, start_at_ns=t_start), 3)
+    ex.run(lambda k: None)
+    assert ex.t0_ns == t_start

@@ -8,6 +8,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 PY = sys.executable
@@ -118,3 +119,39 @@ def test_bad_fault_argument_is_bad_input(tmp_path):
     p = subprocess.run([PY, "-m", "sdhs", "hil", "paper", "--out", str(tmp_path), "--fault", "nan-sample@1"],
                        capture_output=True, timeout=60)
     assert p.returncode == 2 and "realtime" in p.stderr.decode()
+
+
+def test_reorder_is_counted_late_and_survived(tmp_path):
+    p, s = _hil(tmp_path, "--duration", "1.2", "--fault", "reorder=0.05")
+    lk = s["distributed"]["links"]["location_dcu_to_scu"]
+    n = lk["injected"]["reordered"]
+    assert 25 <= n <= 100, lk
+    # each held-back location arrives after a newer one: dropped as late (a host stall can make
+    # a few of them stale instead)
+    assert n - 3 <= lk["late"] + lk["stale"] <= n + 3, lk
+    _limits_ok(s)
+    _skip_if_host_stalled(s, 10.0)
+    assert s["faults"] == [] and s["hil"]["triggered"]
+
+
+def test_end_to_end_delay_is_measured_and_alarms_above_the_assumed_delay(tmp_path):
+    # a limit below the loop's one-tick order: every applied command exceeds it
+    p, s = _hil(tmp_path, "--duration", "1.2", "--set", "hil.max_e2e_delay_ms=0.3")
+    e2e = s["distributed"]["e2e_delay"]
+    assert e2e["limit_ns"] == 300_000
+    assert e2e["measured"] >= 1000 and e2e["over_limit"] >= 0.9 * e2e["measured"]
+    # sample sent in rig tick k, applied in rig tick k+1: about one step
+    assert 0.4e6 < e2e["stats_ns"]["p50"] < 2.1e6, e2e
+    alarms = s["alarms"]
+    assert len(alarms) == 1 and alarms[0]["source"] == "rig" and alarms[0]["severity"] == 1, alarms
+    assert "end-to-end delay" in alarms[0]["reason"] and "0.30 ms" in alarms[0]["reason"]
+    # an alarm is not a fault: the run goes on
+    _skip_if_host_stalled(s, 10.0)
+    assert s["faults"] == [] and s["hil"]["triggered"]
+    _limits_ok(s)
+    # and the rig recorded the delay of every applied command
+    from sdhs.telemetry.recorder import read_stream_file
+
+    rig = read_stream_file(tmp_path / "units" / "rig.arrows")
+    d = rig.column("e2e_delay_ns").to_numpy()
+    assert (d[100:] > 0).all() and np.median(d[100:]) == pytest.approx(e2e["stats_ns"]["p50"], rel=0.2)

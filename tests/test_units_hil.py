@@ -95,3 +95,22 @@ def test_realtime_completes_with_statistics(realtime_run, lockstep_run):
     n = min(800, len(d["t"]))
     assert np.abs(d["p_GP_G_act_x"][:n] - ref["p_GP_G_act_x"][:n]).max() < 2e-2
     assert summary["hil"]["triggered"]
+
+
+def test_realtime_paper_run_captures_and_completes(tmp_path):
+    """The paper's docking through the three processes at 1 kHz (short approach): touch, capture,
+    cushioning, retraction, aligned; no fault, the platform inside its limits."""
+    p, s = _hil(tmp_path, "--pacing", "realtime", "--duration", "8.0")
+    m = s["mechanism"]
+    assert s["faults"] == [], s["faults"]
+    assert p.returncode == 0 and s["verdict"] == "ok", (s["verdict"], s["failure"])
+    assert m["captured"] and m["final_phase"] == "aligned", m
+    # the same phases as the in-process loop, within a few ticks of loop delay
+    assert m["first_contact_s"] == pytest.approx(0.85, abs=0.02)
+    assert 1.5 < m["capture_time_s"] < 3.5, m
+    dist = s["distributed"]
+    assert dist["platform"]["within_stroke"]
+    assert dist["exit_codes"] == {"rig": 0, "scu": 0, "dcu": 0}
+    assert all(t["ticks_run"] >= 7900 for t in dist["timing"].values())
+    # the loop's delay as measured: one step in the loop's order
+    assert 0.5e6 < dist["e2e_delay"]["stats_ns"]["p50"] < 1.5e6, dist["e2e_delay"]

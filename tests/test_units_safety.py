@@ -6,6 +6,7 @@ from __future__ import annotations
 import socket
 import time
 
+import numpy as np
 import pytest
 
 from sdhs.net import packets as P
@@ -138,3 +139,122 @@ def test_parse_faults_and_send_faults():
     assert n == [0] * 100  # inside the outage
     n = [sf.copies(1.0, buf, len(buf)) for _ in range(4000)]
     assert 0.22 < n.count(0) / 4000 < 0.28
+
+
+def test_send_faults_reorder_sends_the_held_datagram_after_the_next():
+    sf = SendFaults(parse_faults(["reorder=1"]))
+    a, b = bytearray(_loc(1)), bytearray(_loc(2))
+    assert sf.copies(0.0, a, len(a)) == 0 and sf.released() is None  # held back
+    assert sf.copies(0.001, b, len(b)) == 1  # the next one goes out first ...
+    late = sf.released()
+    assert late == bytes(a) and sf.released() is None  # ... then the held one, once
+    assert sf.stats()["reordered"] == 1
+    # on the wire: the receiver counts it late and drops it, the newer one is used
+    rx, tx = _pair()
+    r = LinkReceiver("location", rx, P.unpack_location)
+    tx.sendto(b, rx.getsockname())
+    tx.sendto(late, rx.getsockname())
+    assert _drain(r, 2) == [2]
+    assert r.tracker.late == 1 and r.tracker.accepted == 1
+
+
+def _command(seq, flags, legs, mode=S.ENGAGED):
+    buf = bytearray(P.COMMAND.size)
+    P.pack_command(buf, seq, time.monotonic_ns(), 0, mode, flags, legs, (0.0,) * 6)
+    return bytes(buf)
+
+
+def test_reset_over_the_network_only_at_rest_and_never_resumes_by_itself():
+    """Commands over a real UDP socket into the platform adapter: a latched fault holds through
+    valid commands, a reset flag is refused while the legs move, accepted at rest, and then the
+    platform starts again from idle through the engage sequence (no jump back to engaged)."""
+    from sdhs.units.platform_adapter import FLAG_RESET, PlatformAdapter
+
+    rx, tx = _pair()
+    scu = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    scu.bind(("127.0.0.1", 0))
+    sm = _sm()
+    ad = PlatformAdapter(rx, scu.getsockname(), sm, lockstep=False)
+    legs = [1.5] * 6
+    rest, moving = [0.0] * 6, [0.2] + [0.0] * 5
+    to = rx.getsockname()
+
+    def deliver(seq, flags, legs_cmd, rates_act, t):
+        tx.sendto(_command(seq, flags, legs_cmd), to)
+        deadline = time.monotonic() + 2.0
+        while time.monotonic() < deadline:
+            before = ad.rx.tracker.received
+            drive, done = ad.receive(seq, t, legs, rates_act)
+            if ad.rx.tracker.received > before:
+                return drive, done
+            time.sleep(0.001)
+        raise AssertionError("the command did not arrive")
+
+    for k in range(5):
+        drive, _ = deliver(k, 0, legs, rest, k * 1e-3)
+        assert drive is not None
+    assert sm.state == S.ENGAGED
+    # a command that jumps 1 cm in one tick latches invalid_command: the platform stops driving
+    drive, _ = deliver(5, 0, [1.51] + legs[1:], rest, 0.005)
+    assert drive is None and sm.state == S.FAULT and sm.fault_bits & P.FaultBits.INVALID_COMMAND
+    for k in range(6, 30):  # valid commands do not clear it
+        drive, _ = deliver(k, 0, legs, rest, k * 1e-3)
+        assert drive is None and sm.state == S.FAULT
+    drive, _ = deliver(30, FLAG_RESET, legs, moving, 0.030)  # reset while the legs move: refused
+    assert drive is None and sm.state == S.FAULT
+    drive, _ = deliver(31, FLAG_RESET, legs, rest, 0.031)  # at rest: accepted, back to idle
+    assert drive is None and sm.state == S.IDLE and sm.fault_bits == 0
+    states = []
+    for k in range(32, 36):
+        deliver(k, 0, legs, rest, k * 1e-3)
+        states.append(sm.state)
+    assert states == [S.ENGAGING, S.NEUTRAL_HOLD, S.RAMP, S.ENGAGED]
+    # the status datagram carries the state and bits back to the SCU
+    ad.send_status(36, time.monotonic_ns(), legs, rest)
+    scu.settimeout(2.0)
+    st = P.unpack_status(scu.recv(4096))
+    assert st.state == S.ENGAGED and st.fault_bits == 0
+    for s_ in (rx, tx, scu):
+        s_.close()
+
+
+def test_unit_health_columns_follow_the_executive_record_and_the_trackers():
+    from sdhs.realtime.executive import Executive, ExecutiveConfig
+    from sdhs.units.health import LINK_COUNTERS, UnitHealth
+
+    class Rx:
+        def __init__(self):
+            from sdhs.net.sequence import SequenceTracker
+
+            self.tracker = SequenceTracker()
+
+    rx = Rx()
+    h = UnitHealth(("sample",), [rx])
+    assert h.columns[:5] == ["wake_latency_ns", "compute_ns", "cpu_ns", "overruns", "ticks_skipped"]
+    assert h.columns[5:] == [f"link_sample_{c}" for c in LINK_COUNTERS]
+    rows = []
+    row = np.zeros(len(h.columns))
+
+    def step(k):
+        rx.tracker.accept(2 * k)  # every other sequence number missing: one lost per tick after the first
+        if k == 3:
+            rx.tracker.rejected("crc")
+        h.fill(row, 0, k)
+        rows.append(row.copy())
+        t_end = time.perf_counter() + (0.0002 if k == 5 else 0.0)
+        while time.perf_counter() < t_end:  # CPU-bound work in tick 5
+            pass
+
+    ex = Executive(ExecutiveConfig(pacing="afap"), 8)
+    h.bind(ex)
+    ex.run(step)
+    rec = ex.record
+    for k, r in enumerate(rows):
+        assert r[0] == rec.wake_latency_ns[k]
+        if k:
+            assert r[1] == rec.compute_ns[k - 1] and r[2] == rec.cpu_ns[k - 1]
+        assert r[3] == 0 and r[4] == 0
+        bad = 1 if k >= 3 else 0  # the rejected datagram counts as received too
+        assert r[5] == k + 1 + bad and r[6] == k + 1 and r[7] == k  # received, accepted, lost
+        assert r[11] == bad  # rejected (total)
+    assert rows[6][2] >= 150_000  # tick 5's 0.2 ms of CPU shows in the next row

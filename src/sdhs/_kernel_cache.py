@@ -2,21 +2,58 @@
 
 numba's on-disk cache (``cache=True``) is invalidated per source file, not per dependency:
 a kernel in one module that inlined a function from another module that has since changed
-would be loaded stale. sdhs therefore keys its cache directory by a digest of its own source
-files, so that any change to any kernel gives a fresh cache and an unchanged tree reuses
-the warm one. Set before numba compiles anything (at ``import sdhs``).
+would be loaded stale. sdhs therefore keys its cache directory by a digest of the source
+files kernels compile from (those that use numba and every sdhs module they import,
+transitively), so that any change to any kernel gives a fresh cache, an unchanged tree reuses
+the warm one, and editing the CLI, the monitor or the reports does not recompile anything. Set before numba compiles anything (at ``import sdhs``).
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import re
 from pathlib import Path
+
+
+_IMPORT = re.compile(rb"^(?:from\s+(sdhs(?:\.\w+)*)\s+import\s+([\w, ()]+)|import\s+(sdhs(?:\.\w+)*))", re.M)
+
+
+def _module_file(pkg_dir: Path, dotted: str) -> Path | None:
+    parts = dotted.split(".")[1:]
+    base = pkg_dir.joinpath(*parts)
+    for cand in (base.with_suffix(".py"), base / "__init__.py"):
+        if cand.is_file():
+            return cand
+    return None
+
+
+def kernel_sources(pkg_dir: Path) -> list[Path]:
+    """The files that numba kernels may compile from: every module that mentions numba, and
+    every sdhs module those import at module level, transitively (a kernel sees only module
+    globals, and freezes them into its compiled code; imports inside Python functions are
+    not visible to kernels and are not followed)."""
+    todo = [p for p in pkg_dir.rglob("*.py") if b"numba" in p.read_bytes()]
+    seen: set[Path] = set()
+    while todo:
+        p = todo.pop()
+        if p in seen:
+            continue
+        seen.add(p)
+        for m in _IMPORT.finditer(p.read_bytes()):
+            mod = (m.group(1) or m.group(3)).decode()
+            found = [_module_file(pkg_dir, mod)]
+            if m.group(2):  # "from sdhs.pkg import module" names submodules too
+                for name in re.split(r"[\s,()]+", m.group(2).decode()):
+                    if name:
+                        found.append(_module_file(pkg_dir, f"{mod}.{name}"))
+            todo.extend(f for f in found if f is not None and f not in seen)
+    return sorted(seen)
 
 
 def _digest(pkg_dir: Path) -> str:
     h = hashlib.sha1()
-    for p in sorted(pkg_dir.rglob("*.py")):
+    for p in kernel_sources(pkg_dir):
         h.update(str(p.relative_to(pkg_dir)).encode())
         h.update(p.read_bytes())
     return h.hexdigest()[:16]

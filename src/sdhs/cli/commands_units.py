@@ -36,6 +36,12 @@ def _addr(text, name):
         raise BadInput(str(e)) from None
 
 
+def _rt(n: int) -> int:
+    if not 0 <= n <= 99:
+        raise BadInput(f"--rt-priority: must be 0 (none) or a SCHED_FIFO priority 1..99 (got {n})")
+    return n
+
+
 def _scenario_file(path: Optional[Path]) -> Path:
     if path is None:
         raise BadInput("--scenario: a resolved scenario YAML file is required (as `sdhs hil` writes it)")
@@ -63,6 +69,7 @@ def rig_cmd(
     publish_port: int = typer.Option(0, "--publish-port", help="telemetry publisher port (0: any)"),
     fault: list[str] = typer.Option([], "--fault", metavar="KIND[=VALUE][@T]", help="fault to inject (nan-sample@T, saturate@T)"),
     wait_go_: bool = typer.Option(False, "--wait-go", help="print 'ready', then wait for 'go T0_NS' on stdin"),
+    rt_priority: int = typer.Option(0, "--rt-priority", metavar="N", help="realtime pacing: SCHED_FIFO priority 1..99 and mlockall (0: none; refused -> reported)"),
 ) -> None:
     """The virtual docking simulator: --hold-wrench serves a constant wrench over RDT; with --scenario it is the HIL rig."""
     if hold_wrench is not None:
@@ -82,7 +89,7 @@ def rig_cmd(
     from sdhs.units.rig import run_rig
 
     run_rig(_scenario_file(scenario), host, port, _addr(dcu, "--dcu"), _addr(scu, "--scu"), _pacing(pacing), record, final,
-            _faults(fault), wait_go_, publish_port)
+            _faults(fault), wait_go_, publish_port, _rt(rt_priority))
 
 
 @app.command("scu")
@@ -99,6 +106,7 @@ def scu_cmd(
     fault: list[str] = typer.Option([], "--fault", metavar="KIND[=VALUE][@T]"),
     watchdog: int = typer.Option(20, "--watchdog", help="missing periods that trip the location watchdog"),
     wait_go_: bool = typer.Option(False, "--wait-go"),
+    rt_priority: int = typer.Option(0, "--rt-priority", metavar="N", help="realtime pacing: SCHED_FIFO priority 1..99 and mlockall (0: none; refused -> reported)"),
 ) -> None:
     """The servo control unit: location -> IK -> limiter -> leg commands; parks on faults."""
     from sdhs.units.scu import run_scu
@@ -106,7 +114,7 @@ def scu_cmd(
     if watchdog < 1:
         raise BadInput(f"--watchdog: must be >= 1 (got {watchdog})")
     run_scu(_scenario_file(scenario), host, port, status_port, _addr(rig, "--rig"), _pacing(pacing), record, final,
-            _faults(fault), wait_go_, publish_port, watchdog)
+            _faults(fault), wait_go_, publish_port, watchdog, _rt(rt_priority))
 
 
 @app.command("dcu")
@@ -122,6 +130,7 @@ def dcu_cmd(
     fault: list[str] = typer.Option([], "--fault", metavar="KIND[=VALUE][@T]", help="location-link faults: packet-loss, outage, duplicate, corrupt"),
     watchdog: int = typer.Option(20, "--watchdog", help="missing periods that trip the sensor watchdog"),
     wait_go_: bool = typer.Option(False, "--wait-go"),
+    rt_priority: int = typer.Option(0, "--rt-priority", metavar="N", help="realtime pacing: SCHED_FIFO priority 1..99 and mlockall (0: none; refused -> reported)"),
 ) -> None:
     """The docking control unit: sensor sample -> virtual bodies -> location q."""
     from sdhs.units.dcu import run_dcu
@@ -129,7 +138,7 @@ def dcu_cmd(
     if watchdog < 1:
         raise BadInput(f"--watchdog: must be >= 1 (got {watchdog})")
     run_dcu(_scenario_file(scenario), host, port, _addr(scu, "--scu"), _pacing(pacing), record, final, _faults(fault),
-            wait_go_, publish_port, watchdog)
+            wait_go_, publish_port, watchdog, _rt(rt_priority))
 
 
 @app.command("hil")
@@ -139,9 +148,11 @@ def hil_cmd(
     pacing: str = typer.Option("lockstep", "--pacing", help=_PACING),
     duration: Optional[float] = typer.Option(None, "--duration", metavar="S", help="override run.duration"),
     set_: list[str] = typer.Option([], "--set", metavar="KEY=VALUE", help="override a scenario key; repeatable"),
-    fault: list[str] = typer.Option([], "--fault", metavar="KIND[=VALUE][@T_S]", help="packet-loss=F, outage=S@T, nan-sample@T, saturate@T, kill-dcu@T, duplicate=F, corrupt=F; repeatable (realtime pacing)"),
+    fault: list[str] = typer.Option([], "--fault", metavar="KIND[=VALUE][@T_S]", help="packet-loss=F, outage=S@T, nan-sample@T, saturate@T, kill-dcu@T, duplicate=F, reorder=F, corrupt=F; repeatable (realtime pacing)"),
     monitor: bool = typer.Option(False, "--monitor", help="start the live monitor on the units' telemetry"),
+    monitor_wait: float = typer.Option(0.0, "--monitor-wait", metavar="S", help="with --monitor: hold the start until a browser has the page open, at most S seconds (<= 60)"),
     host: str = typer.Option("127.0.0.1", "--host", help="address of every unit"),
+    rt_priority: int = typer.Option(80, "--rt-priority", metavar="N", help="realtime pacing: the units' SCHED_FIFO priority 1..99, with mlockall (0: none); what the OS refuses is reported in summary.json"),
 ) -> None:
     """Distributed HIL: rig, SCU and DCU as processes over UDP; writes the results folder."""
     from sdhs.config.loader import ScenarioError, load_scenario
@@ -149,6 +160,8 @@ def hil_cmd(
 
     pacing = _pacing(pacing)
     faults = _faults(fault)
+    if not 0.0 <= monitor_wait <= 60.0:
+        raise BadInput(f"--monitor-wait: must be 0..60 seconds (got {monitor_wait:g})")
     if faults and pacing == "lockstep":
         raise BadInput("--fault: faults are injected with --pacing realtime (lockstep waits for every tick's input)")
     sets = list(set_)
@@ -164,9 +177,12 @@ def hil_cmd(
 
     out_dir = out if out is not None else Path("results") / f"{spec.name}-distributed"
     try:
-        res = run_distributed(spec, out_dir, pacing=pacing, faults=faults, monitor=monitor, host=host)
+        res = run_distributed(spec, out_dir, pacing=pacing, faults=faults, monitor=monitor, host=host, rt_priority=_rt(rt_priority),
+                              monitor_wait_s=monitor_wait if monitor else 0.0)
     except HilSetupError as e:
         raise BadInput(str(e)) from None
+    except TimeoutError as e:  # a unit did not start (its log in DIR/units/ says why)
+        raise RunFailed(f"{e}; see {out_dir / 'units'}") from None
     print(res.headline)
     print(f"results: {out_dir}")
     if res.failure:

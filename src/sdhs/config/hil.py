@@ -34,3 +34,8 @@ class HilSpec(Strict):
     approach_time: PosFloat = Field(3.0, description="time the planner takes from home to the initial pose (s)")
     cruise_time: PosFloat = Field(0.5, description="constant-velocity end of the approach (s)")
     compensation: CompensationSpec = CompensationSpec()
+    max_e2e_delay_ms: PosFloat | None = Field(
+        None,
+        description="end-to-end delay (sensor sample -> leg command applied by the platform) that the loop's stability "
+        "analysis assumed; the distributed units alarm above it (ms; default: two steps)",
+    )

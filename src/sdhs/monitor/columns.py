@@ -13,6 +13,8 @@ from __future__ import annotations
 import math
 import re
 
+from sdhs.units.health import LINK_COUNTERS
+
 SOURCE_NAMES = {0: "results", 1: "dcu", 2: "scu", 3: "rig", 4: "supervisor"}
 
 #: time column of a row (s, simulation time)
@@ -43,8 +45,8 @@ TIMING = {
 }
 _UNIT_TO_US = {"_ns": 1e-3, "_us": 1.0, "_ms": 1e3, "_s": 1e6}
 
-#: per-link counters published as link_<name>_<counter> (sdhs.net.sequence.SequenceTracker)
-LINK_COUNTERS = ("received", "accepted", "lost", "duplicated", "late", "stale", "rejected")
+#: per-link counters published as link_<name>_<counter> (sdhs.net.sequence.SequenceTracker):
+#: LINK_COUNTERS, as the units name them (sdhs.units.health)
 _LINK_RE = re.compile(r"^link_([A-Za-z0-9]+(?:_[A-Za-z0-9]+)*?)_(" + "|".join(LINK_COUNTERS) + r")$")
 
 DCU_STATE_NAMES = ("tracking", "frozen", "done")
@@ -153,10 +155,10 @@ def finite_or_none(values) -> list:
 
 
 def fault_from_event(payload: dict, source: int, severity: int, t_fallback: float | None) -> dict | None:
-    """A fault-log entry for an event of kind "fault" (or severity 2), else None."""
+    """A fault-log entry for an event of kind "fault" or "alarm" (or severity 2), else None."""
     if not isinstance(payload, dict):
         return None
-    if payload.get("kind") != "fault" and severity < 2:
+    if payload.get("kind") not in ("fault", "alarm") and severity < 2:
         return None
     t = payload.get("t")
     t = float(t) if isinstance(t, (int, float)) and math.isfinite(t) else t_fallback
@@ -170,15 +172,17 @@ def fault_from_event(payload: dict, source: int, severity: int, t_fallback: floa
 
 
 def faults_from_summary(summary: dict) -> list[dict]:
-    """The fault-log entries of a finished run: summary.json's ``faults`` list, if present.
+    """The fault-log entries of a finished run: summary.json's ``faults`` (severity 2) and
+    ``alarms`` (severity 1) lists, if present.
 
     Each entry may be a mapping (``t``, ``reason``, optional ``source``, ``severity``) or a
     plain string.
     """
     out = []
-    for item in summary.get("faults") or []:
+    items = [(it, 2) for it in summary.get("faults") or []] + [(it, 1) for it in summary.get("alarms") or []]
+    for item, default_severity in items:
         if isinstance(item, str):
-            out.append({"t": None, "source": "", "severity": 2, "reason": item})
+            out.append({"t": None, "source": "", "severity": default_severity, "reason": item})
         elif isinstance(item, dict):
             t = item.get("t")
             src = item.get("source", item.get("unit", ""))
@@ -188,7 +192,7 @@ def faults_from_summary(summary: dict) -> list[dict]:
                 {
                     "t": float(t) if isinstance(t, (int, float)) and math.isfinite(t) else None,
                     "source": str(src),
-                    "severity": int(item.get("severity", 2)) if isinstance(item.get("severity", 2), int) else 2,
+                    "severity": int(item.get("severity", default_severity)) if isinstance(item.get("severity", default_severity), int) else default_severity,
                     "reason": str(item.get("reason", item.get("message", ""))),
                 }
             )

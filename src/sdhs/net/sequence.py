@@ -14,7 +14,7 @@ class SequenceTracker:
     (bad length, magic, checksum, value), and ``stale()`` those dropped for their age.
     """
 
-    __slots__ = ("received", "accepted", "lost", "duplicated", "late", "stale_count", "rejected_by", "_last")
+    __slots__ = ("received", "accepted", "lost", "duplicated", "late", "stale_count", "rejected_by", "rejected_total", "_last")
 
     def __init__(self):
         self.received = 0
@@ -24,6 +24,7 @@ class SequenceTracker:
         self.late = 0
         self.stale_count = 0
         self.rejected_by: dict[str, int] = {}
+        self.rejected_total = 0
         self._last: int | None = None
 
     def accept(self, seq: int) -> bool:
@@ -47,6 +48,7 @@ class SequenceTracker:
     def rejected(self, reason: str) -> None:
         self.received += 1
         self.rejected_by[reason] = self.rejected_by.get(reason, 0) + 1
+        self.rejected_total += 1
 
     def stale(self) -> None:
         self.stale_count += 1

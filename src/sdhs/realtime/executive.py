@@ -89,6 +89,8 @@ class ExecutiveConfig:
     * ``lockstep_timeout_ns`` longest wait for one "go"; the run halts on a timeout
     * ``start_delay_ns``  realtime: tick 0 is released this long after ``run()`` starts
       (None: one period)
+    * ``start_at_ns``     realtime: tick 0 is released at this absolute CLOCK_MONOTONIC time
+      (overrides ``start_delay_ns``; for several processes that keep fixed phases to each other)
     * ``freeze_gc``       gc.collect() + gc.freeze() before the loop, gc.unfreeze() after
     * ``os_tuning``       affinity / SCHED_FIFO / mlockall for the loop's thread (default:
       nothing); applied at the start of ``run()`` and undone at its end
@@ -101,6 +103,7 @@ class ExecutiveConfig:
     max_overruns: int | None = None
     lockstep_timeout_ns: int = 1_000_000_000
     start_delay_ns: int | None = None
+    start_at_ns: int | None = None
     freeze_gc: bool = True
     os_tuning: OsTuning = field(default_factory=OsTuning)
 
@@ -148,11 +151,16 @@ class TickRecord:
 
     * ``start_ns``         step start relative to t0 (t0 = release time of tick 0)
     * ``wake_latency_ns``  step start - release time (realtime pacing; 0 in the other modes)
-    * ``compute_ns``       step end - step start
+    * ``compute_ns``       step end - step start (wall time: includes any time the thread
+      was descheduled during the step)
+    * ``cpu_ns``           CPU time of the loop's thread during the step (the step's own
+      compute, without preemption)
     * ``wait_ns``          time spent waiting before the step (sleep + spin, or for the "go")
     * ``overrun``          1 if the step ended after the next tick's release time
     * ``skipped``          1 if the tick was skipped (its slot passed before it could start)
 
+    ``start_ns`` and ``wake_latency_ns`` of tick k are written before ``step(k)`` is called,
+    so a step can publish its own wake latency (and the previous tick's compute time).
     Ticks that did not run hold :data:`NOT_RUN` (-1) in the time arrays, so the latency
     statistics of ticks that ran never exceed a period; :meth:`release_latency_ns` gives
     the lateness of every release, skipped ones included.
@@ -164,21 +172,22 @@ class TickRecord:
     wait_ns: np.ndarray
     overrun: np.ndarray
     skipped: np.ndarray
+    cpu_ns: np.ndarray
 
     @classmethod
     def allocate(cls, n_ticks: int) -> "TickRecord":
-        return cls(*(np.empty(n_ticks, dtype=np.int64) for _ in range(6)))
+        return cls(*(np.empty(n_ticks, dtype=np.int64) for _ in range(7)))
 
     def reset(self) -> None:
-        for a in (self.start_ns, self.wake_latency_ns, self.compute_ns, self.wait_ns):
+        for a in (self.start_ns, self.wake_latency_ns, self.compute_ns, self.wait_ns, self.cpu_ns):
             a.fill(NOT_RUN)
         self.overrun.fill(0)
         self.skipped.fill(0)
 
     @property
     def ran(self) -> np.ndarray:
-        """Boolean mask of the ticks whose step ran."""
-        return self.start_ns >= 0
+        """Boolean mask of the ticks whose step ran (to its end)."""
+        return self.compute_ns >= 0
 
     def release_latency_ns(self, period_ns: int) -> np.ndarray:
         """Lateness of every release up to the last tick that ran, skipped ticks included.
@@ -302,7 +311,8 @@ class Executive:
         halt_at = self.config.halt_at_overrun
         rec = self.record
         start_a, lat_a, comp_a, wait_a = rec.start_ns, rec.wake_latency_ns, rec.compute_ns, rec.wait_ns
-        ovr_a, skp_a = rec.overrun, rec.skipped
+        ovr_a, skp_a, cpu_a = rec.overrun, rec.skipped, rec.cpu_ns
+        cpu = time.thread_time_ns
         overruns = 0
         skipped = 0
         skip_events = 0
@@ -329,11 +339,14 @@ class Executive:
                     break
                 deadline += s * P
                 late -= s * P
-            step(k)
-            e = clock()
             start_a[k] = w - t0
             lat_a[k] = late
+            c0 = cpu()
+            step(k)
+            c1 = cpu()
+            e = clock()
             comp_a[k] = e - w
+            cpu_a[k] = c1 - c0
             wait_a[k] = w - before
             k += 1
             if e > deadline + P:
@@ -348,7 +361,8 @@ class Executive:
         clock = self._clock
         n = self.n_ticks
         rec = self.record
-        start_a, lat_a, comp_a, wait_a = rec.start_ns, rec.wake_latency_ns, rec.compute_ns, rec.wait_ns
+        start_a, lat_a, comp_a, wait_a, cpu_a = rec.start_ns, rec.wake_latency_ns, rec.compute_ns, rec.wait_ns, rec.cpu_ns
+        cpu = time.thread_time_ns
         reason = HaltReason.COMPLETED
         k = 0
         while k < n:
@@ -356,11 +370,14 @@ class Executive:
                 reason = HaltReason.STOP_REQUESTED
                 break
             w = clock()
-            step(k)
-            e = clock()
             start_a[k] = w - t0
             lat_a[k] = 0
+            c0 = cpu()
+            step(k)
+            c1 = cpu()
+            e = clock()
             comp_a[k] = e - w
+            cpu_a[k] = c1 - c0
             wait_a[k] = 0
             k += 1
         return reason, 0, 0, 0
@@ -371,7 +388,8 @@ class Executive:
         timeout_s = self.config.lockstep_timeout_ns * 1e-9
         n = self.n_ticks
         rec = self.record
-        start_a, lat_a, comp_a, wait_a = rec.start_ns, rec.wake_latency_ns, rec.compute_ns, rec.wait_ns
+        start_a, lat_a, comp_a, wait_a, cpu_a = rec.start_ns, rec.wake_latency_ns, rec.compute_ns, rec.wait_ns, rec.cpu_ns
+        cpu = time.thread_time_ns
         reason = HaltReason.COMPLETED
         k = 0
         while k < n:
@@ -383,11 +401,14 @@ class Executive:
                 reason = HaltReason.LOCKSTEP_TIMEOUT
                 break
             w = clock()
-            step(k)
-            e = clock()
             start_a[k] = w - t0
             lat_a[k] = 0
+            c0 = cpu()
+            step(k)
+            c1 = cpu()
+            e = clock()
             comp_a[k] = e - w
+            cpu_a[k] = c1 - c0
             wait_a[k] = w - before
             k += 1
         return reason, 0, 0, 0
@@ -419,6 +440,8 @@ class Executive:
         result = (HaltReason.EXCEPTION, 0, 0, 0)
         tracked0 = gc.get_count()[0]
         t0 = self._clock() + (delay if cfg.pacing is Pacing.REALTIME else 0)
+        if cfg.pacing is Pacing.REALTIME and cfg.start_at_ns is not None:
+            t0 = int(cfg.start_at_ns)
         self.t0_ns = t0
         t_end = t0
         try:
@@ -457,6 +480,8 @@ class Executive:
                 rec.release_latency_ns(self.config.period_ns) if self.config.pacing is Pacing.REALTIME else lat
             ),
             "compute_ns": latency_stats(rec.compute_ns[ran]),
+            "cpu_ns": latency_stats(rec.cpu_ns[ran]),
+            "overruns_by_compute": int((rec.overrun.astype(bool) & (rec.cpu_ns > self.config.period_ns)).sum()),
             "wait_ns": latency_stats(rec.wait_ns[ran]),
             "wake_latency_hist": latency_histogram(lat),
             "overrun_policy": self.config.overrun_policy.value,

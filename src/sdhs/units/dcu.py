@@ -26,8 +26,17 @@ STALE_NS = 50_000_000
 PHASE_NS = 300_000  #: realtime: the DCU's ticks are released this long after the rig's
 
 
-def dcu_record_columns(ncol: int) -> list[str]:
-    return ["k", "E_loop", "dcu_active", "frozen"] + [f"c{i}" for i in range(ncol)]
+DCU_HEAD = ["k", "E_loop", "dcu_active", "frozen", "dcu_state"]
+LINKS = ("sample",)  #: the links the DCU receives (health columns, sdhs.units.health)
+
+
+def dcu_record_columns() -> list[str]:
+    """The DCU's row: tick, energy observer, state, the base telemetry columns of its virtual
+    bodies (docs/telemetry.md: ``F_S_S_*`` is the wrench it used), then its health columns."""
+    from sdhs.dynamics.outputs import BASE_COLUMNS
+    from sdhs.units.health import health_columns
+
+    return DCU_HEAD + list(BASE_COLUMNS) + health_columns(LINKS)
 
 
 def warm_dcu(s, hs) -> None:
@@ -51,7 +60,8 @@ def warm_dcu(s, hs) -> None:
 
 
 def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_path, final_path,
-            faults: list[dict], wait_for_go: bool, publish_port: int | None = None, watchdog_periods: int = 20) -> int:
+            faults: list[dict], wait_for_go: bool, publish_port: int | None = None, watchdog_periods: int = 20,
+            rt_priority: int = 0) -> int:
     from sdhs.dynamics import layout as L
     from sdhs.dynamics import outputs as O
     from sdhs.dynamics.two_body import EXTERNAL, W_F, W_VGB, W_WGB, all_finite, sensor_to_body_wrench
@@ -61,9 +71,10 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
     from sdhs.telemetry.recorder import StreamRecorder
     from sdhs.telemetry.stream import Publisher
     from sdhs.units import kernels as U
+    from sdhs.units.health import UnitHealth
     from sdhs.units.rig import SM_P, SM_R, SM_REL, SM_W, _timing, decode_sample
     from sdhs.units.safety import FaultLog, LinkReceiver, SendFaults
-    from sdhs.units.supervisor import bind_udp, sleep_until_ns, unit_system, wait_go, write_json
+    from sdhs.units.supervisor import bind_udp, sleep_until_ns, unit_os_tuning, unit_system, wait_go, write_json
 
     s, hs = unit_system(scenario_path)
     plat = hs.platform
@@ -84,17 +95,21 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
     q = np.array(hs.q_plan[0], dtype=float)
     tw = np.zeros(6)
     n_plan = hs.q_plan.shape[0]
-    cols = dcu_record_columns(O.NCOL)
+    cols = dcu_record_columns()
     rec = StreamRecorder(record_path, cols, meta={"unit": "dcu"})
     row = np.zeros(len(cols))
+    full = np.zeros(O.NCOL)  # fill_row's whole row; the DCU records its base columns
+    i_base = len(DCU_HEAD)
+    i_health = i_base + O.NBASE
     pub = Publisher(cols, source=SOURCE_DCU, host=host, port=publish_port or 0)
     log = FaultLog("dcu", pub)
     sock = bind_udp(host, port)
     rx = LinkReceiver("sample", sock, decode_sample, stale_ns=None if lockstep else STALE_NS, watchdog_periods=watchdog_periods)
+    health = UnitHealth(LINKS, [rx])
     buf = bytearray(P.LOCATION.size)
-    inject = SendFaults([f for f in faults if f["kind"] in ("packet-loss", "outage", "duplicate", "corrupt")])
+    inject = SendFaults([f for f in faults if f["kind"] in ("packet-loss", "outage", "duplicate", "reorder", "corrupt")])
     st = {"code": 0, "end": "completed", "steps": 0, "e_loop": 0.0, "active": False, "frozen": False,
-          "t_freeze": None, "sent": 0, "t_last_tick": 0.0}
+          "t_freeze": None, "sent": 0, "t_last_tick": 0.0, "caught_up": 0}
     t_origin = [0]
     warm_dcu(s, hs)  # compile (or load) the kernels before 'ready': the first tick must not wait for numba
     t0 = wait_go(wait_for_go)
@@ -111,6 +126,13 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
                 st["sent"] += 1
             except OSError:
                 pass
+        late = inject.released() if copies else None
+        if late is not None:  # reorder: the held-back older datagram goes out after this one
+            try:
+                sock.sendto(late, scu_addr)
+                st["sent"] += 1
+            except OSError:
+                pass
 
     def finish(k, t, code, reason):
         st["code"] = int(code)
@@ -118,10 +140,38 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
         send(k, t, STATE_DONE, FLAG_DONE)
         ex.request_stop()
 
+    def record(k, code):
+        """The row of tick k-1 (the in-process loop's order), after its integration."""
+        if k % re == 0 or code != 0:
+            O.fill_row(s.model, s.bp, EXTERNAL, s.mech.mp, md_dummy, x, w_corr, (k - 1) * dt + dt, w.kbuf, w.xt, w.ws, w.wm, w.mws,
+                       w.xi, w.out, full)
+            row[i_base:i_health] = full[: O.NBASE]
+            row[0], row[1], row[2] = k - 1, st["e_loop"], 1.0 if st["active"] else 0.0
+            row[3] = 1.0 if st["frozen"] else 0.0
+            row[4] = STATE_FROZEN if st["frozen"] else STATE_TRACKING
+            rec.append(row)
+            pub.publish(row, t_origin[0])
+
+    def integrate(k, t):
+        kp = k if k < n_plan else n_plan - 1
+        active = U.dcu_tick(s.model, s.integ, s.bp, hs.hp, dst, x, w_meas, w_corr, hs.q_plan[kp], hs.tw_plan[kp],
+                            rig_p, rig_R, t, w.kbuf, w.xt, w.ws, w.wm, w.mws, q, tw)
+        st["active"] = bool(active)
+        return active
+
     def step(k):
         t = k * dt
         code = 0
         got = False
+        health.fill(row, i_health, k)
+        # ticks the executive skipped (overruns, stalls): the virtual bodies never lose time either;
+        # each runs here with the held sample (recorded, not sent)
+        for kc in range(st["steps"], k):
+            if kc > 0:
+                record(kc, 0)
+            if kc < s.n_steps and not st["frozen"]:
+                integrate(kc, kc * dt)
+            st["caught_up"] += 1
         if k > 0:
             if lockstep:
                 m = rx.wait_seq(k - 1)
@@ -161,12 +211,7 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
                 for i in range(3):
                     dp += w.ws[W_F + i] * (w.ws[W_VGB + i] - rel[3 + i]) + w.ws[W_F + 3 + i] * (w.ws[W_WGB + i] - rel[6 + i])
                 st["e_loop"] += dp * dt
-            if k % re == 0 or code != 0:
-                O.fill_row(s.model, s.bp, EXTERNAL, s.mech.mp, md_dummy, x, w_corr, (k - 1) * dt + dt, w.kbuf, w.xt, w.ws, w.wm, w.mws,
-                           w.xi, w.out, row[4:])
-                row[0], row[1], row[2], row[3] = k - 1, st["e_loop"], 1.0 if st["active"] else 0.0, 1.0 if st["frozen"] else 0.0
-                rec.append(row)
-                pub.publish(row, t_origin[0])
+            record(k, code)
             if code != 0:
                 finish(k, t, code, f"rig end code {code}")
                 return
@@ -178,10 +223,7 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
                 tw[i] = 0.0
             send(k, t, STATE_FROZEN, 0)
         else:
-            kp = k if k < n_plan else n_plan - 1
-            active = U.dcu_tick(s.model, s.integ, s.bp, hs.hp, dst, x, w_meas, w_corr, hs.q_plan[kp], hs.tw_plan[kp],
-                                rig_p, rig_R, t, w.kbuf, w.xt, w.ws, w.wm, w.mws, q, tw)
-            st["active"] = bool(active)
+            active = integrate(k, t)
             if not active and k >= n_plan - 1:
                 finish(k, t, END_NO_CONTACT, "no first touch: the approach ran out without contact")
                 return
@@ -193,10 +235,10 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
         st["t_last_tick"] = t
 
     cfg = ExecutiveConfig(period_ns=int(round(dt * 1e9)), pacing="afap" if lockstep else "realtime",
-                          start_delay_ns=max(0, t0 - time.monotonic_ns()) if not lockstep else None, freeze_gc=False)
-    if not lockstep:
-        cfg = ExecutiveConfig(period_ns=cfg.period_ns, pacing="realtime", start_delay_ns=max(0, t0 - time.monotonic_ns()), freeze_gc=False)
+                          start_at_ns=None if lockstep else t0, freeze_gc=False,
+                          os_tuning=unit_os_tuning(rt_priority, lockstep))
     ex = Executive(cfg, s.n_steps + 1)
+    health.bind(ex)
     try:
         summary = ex.run(step)
     finally:

@@ -39,15 +39,90 @@ def decode_sample(data):
     return f
 
 
-def rig_record_columns(ndiss: int, ntel: int) -> list[str]:
+LINKS = ("command",)  #: the links the rig receives (health columns, sdhs.units.health)
+RIG_HEAD = ["k", "t", "code", "platform_state", "platform_fault_bits"]
+
+
+def rig_mechanism_columns(mech) -> tuple[list[str], list[str]]:
+    """Names of the mechanism's dissipation accumulators and telemetry values (docs/telemetry.md)."""
+    from sdhs.dynamics import outputs as O
+    from sdhs.mechanism.kernel import NDISS, NTEL
+
+    names = O.column_names(mech.diss_names, mech.tel_names)
+    return names[O.C_DISS : O.C_DISS + NDISS], names[O.C_TEL : O.C_TEL + NTEL]
+
+
+def rig_record_columns(mech) -> list[str]:
+    """The rig's row: tick, platform state, the mechanism's energy terms and telemetry (under
+    the names of docs/telemetry.md: ``phase``, ``captured``, ...), actual and applied legs, the
+    true wrench, the actual plate pose, flags, the end-to-end delay, then its health columns."""
+    from sdhs.units.health import health_columns
+
+    diss, tel = rig_mechanism_columns(mech)
     return (
-        ["k", "code", "state", "fault_bits"] + [f"diss_{i}" for i in range(ndiss)] + ["stored"]
-        + [f"tel_{i}" for i in range(ntel)] + [f"leg_act_{i}" for i in range(6)] + [f"legdot_act_{i}" for i in range(6)]
+        RIG_HEAD + diss + ["stored"] + tel
+        + [f"leg_act_{i}" for i in range(6)] + [f"legdot_act_{i}" for i in range(6)]
         + [f"leg_cmd_applied_{i}" for i in range(6)]
         + [f"F_S_S_true_{a}" for a in "xyz"] + [f"M_S_S_true_{a}" for a in "xyz"]
         + [f"p_GP_G_act_{a}" for a in "xyz"] + ["phi_act_alpha", "phi_act_beta", "phi_act_gamma"]
-        + ["servo_flags", "sensor_flags"]
+        + ["servo_flags", "sensor_flags", "e2e_delay_ns"]
+        + health_columns(LINKS)
     )  # fmt: skip
+
+
+def e2e_limit_ns(system) -> int:
+    """The end-to-end delay (sensor sample -> leg command applied) above which the rig alarms:
+    ``hil.max_e2e_delay_ms``, default two steps (the loop's order has one: a sample sent in rig
+    tick k drives the legs from rig tick k+1; docs/distributed.md)."""
+    h = system.scenario.hil
+    ms = h.max_e2e_delay_ms if h.max_e2e_delay_ms is not None else 2e3 * system.dt
+    return int(round(ms * 1e6))
+
+
+class E2eMonitor:
+    """End-to-end delay of each newly applied command: recorded per tick, alarmed above the limit.
+
+    An alarm episode starts at the first command over the limit (one log entry) and ends after
+    ``quiet`` consecutive commands within it; at most ``max_entries`` entries are logged, every
+    exceedance is counted.
+    """
+
+    def __init__(self, limit_ns: int, n_ticks: int, log, quiet: int = 1000, max_entries: int = 20):
+        self.limit_ns = int(limit_ns)
+        self.values = np.full(n_ticks, -1, dtype=np.int64)
+        self.log = log
+        self.quiet = quiet
+        self.max_entries = max_entries
+        self.over = 0
+        self.entries = 0
+        self._in_episode = False
+        self._ok_run = 0
+        self.last_ns = 0
+
+    def applied(self, k: int, t: float, delay_ns: int) -> None:
+        self.last_ns = delay_ns
+        if 0 <= k < self.values.size:
+            self.values[k] = delay_ns
+        if delay_ns > self.limit_ns:
+            self.over += 1
+            self._ok_run = 0
+            if not self._in_episode:
+                self._in_episode = True
+                if self.entries < self.max_entries:
+                    self.entries += 1
+                    self.log.alarm(t, f"end-to-end delay {delay_ns * 1e-6:.2f} ms > {self.limit_ns * 1e-6:.2f} ms "
+                                      "(hil.max_e2e_delay_ms, the delay the stability analysis assumed)")
+        else:
+            self._ok_run += 1
+            if self._ok_run >= self.quiet:
+                self._in_episode = False
+
+    def summary(self) -> dict:
+        from sdhs.realtime.timing import latency_stats
+
+        v = self.values[self.values >= 0]
+        return {"limit_ns": self.limit_ns, "measured": int(v.size), "over_limit": int(self.over),
+                "alarms_logged": int(self.entries), "stats_ns": latency_stats(v)}
 
 
 def warm_rig(s, hs) -> None:
@@ -74,7 +149,7 @@ def warm_rig(s, hs) -> None:
 
 
 def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str, record_path, final_path,
-            faults: list[dict], wait_for_go: bool, publish_port: int | None = None) -> int:
+            faults: list[dict], wait_for_go: bool, publish_port: int | None = None, rt_priority: int = 0) -> int:
     from sdhs.dynamics import layout as L  # noqa: F401
     from sdhs.math.rotations import R_to_cardan_yzx
     from sdhs.mechanism.kernel import NDISS, NTEL, NXM, mech_telemetry
@@ -85,9 +160,10 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
     from sdhs.telemetry.recorder import StreamRecorder
     from sdhs.telemetry.stream import Publisher
     from sdhs.units import kernels as U
+    from sdhs.units.health import UnitHealth
     from sdhs.units.platform_adapter import PlatformAdapter
     from sdhs.units.safety import FaultLog, PlatformStateMachine
-    from sdhs.units.supervisor import EXTRA_TICKS, bind_udp, sleep_until_ns, unit_system, wait_go, write_json
+    from sdhs.units.supervisor import EXTRA_TICKS, bind_udp, sleep_until_ns, unit_os_tuning, unit_system, wait_go, write_json
 
     s, hs = unit_system(scenario_path)
     plat = hs.platform
@@ -113,7 +189,8 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
     home_q[:3] = plat.home_p_GP_G
     R_to_cardan_yzx(np.array(plat.home_R_GP, dtype=float), home_q[3:6])
 
-    pub = Publisher(rig_record_columns(NDISS, NTEL), source=SOURCE_RIG, host=host, port=publish_port or 0)
+    cols = rig_record_columns(s.mech)
+    pub = Publisher(cols, source=SOURCE_RIG, host=host, port=publish_port or 0)
     log = FaultLog("rig", pub)
     sm = PlatformStateMachine(plat.limits.length_min, plat.limits.length_max, plat.limits.speed_max, dt, plat.home_legs, log)
     sock = bind_udp(host, port)
@@ -121,13 +198,16 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
     out = bind_udp(host, 0)
     packer = P.FramePacker(SAMPLE_SCHEMA, SOURCE_RIG, NSAMPLE)
     sample = np.zeros(NSAMPLE)
-    cols = rig_record_columns(NDISS, NTEL)
     rec = StreamRecorder(record_path, cols, meta={"unit": "rig"})
     row = np.zeros(len(cols))
+    health = UnitHealth(LINKS, [adapter.rx])
+    i_health = len(cols) - len(health.columns)
     nan_t = min([f["t"] for f in faults if f["kind"] == "nan-sample"], default=math.inf)
     sat_t = min([f["t"] for f in faults if f["kind"] == "saturate"], default=math.inf)
     sat = np.array([v if math.isfinite(v) else 1e6 for v in hs.sensor.sp[SP_SAT : SP_SAT + 6]])
     n_ticks = s.n_steps + EXTRA_TICKS
+    e2e = E2eMonitor(e2e_limit_ns(s), n_ticks, log)
+    last_drive = [None]
     st = {"code": 0, "end": "ticks exhausted", "ticks": 0, "parking_from_fault": False, "t_last_tick": 0.0,
           "caught_up": 0}
     warm_rig(s, hs)  # compile (or load) the kernels before 'ready'
@@ -137,6 +217,10 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
     def step(k):
         t = k * dt
         drive, done = adapter.receive(k, t, rig[U.RIG_LEGS : U.RIG_LEGS + 6], rig[U.RIG_LEGDOT : U.RIG_LEGDOT + 6])
+        if drive is not None and drive is not last_drive[0]:
+            last_drive[0] = drive
+            if drive.t_origin_ns and not lockstep:  # applied now, held over this tick
+                e2e.applied(k, t, time.monotonic_ns() - drive.t_origin_ns)
         if done:
             st["end"] = adapter.end_reason
             ex.request_stop()
@@ -194,9 +278,8 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
             mech_telemetry(s.mech.mtype, s.mech.mp, md, aux, rel[0:3], rig_R, rel[3:6], rel[6:9], wsp.mws, tel)
         else:
             tel[:] = 0.0
-        i = 0
-        row[0], row[1], row[2], row[3] = k, code, sm.state, sm.fault_bits
-        i = 4
+        row[0], row[1], row[2], row[3], row[4] = k, t + dt, code, sm.state, sm.fault_bits
+        i = len(RIG_HEAD)
         row[i : i + NDISS] = aux[NXM : NXM + NDISS]
         i += NDISS
         row[i] = rig[U.RIG_STORED]
@@ -213,6 +296,8 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
         row[i + 3 : i + 6] = qa
         row[i + 6] = rig[U.RIG_SERVO]
         row[i + 7] = rig[U.RIG_SENSOR]
+        row[i + 8] = e2e.last_ns
+        health.fill(row, i_health, k)
         rec.append(row)
         pub.publish(row, now)
         st["ticks"] = k + 1
@@ -223,8 +308,10 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
             ex.request_stop()
 
     cfg = ExecutiveConfig(period_ns=int(round(dt * 1e9)), pacing="afap" if lockstep else "realtime",
-                          start_delay_ns=max(0, t0 - time.monotonic_ns()) if not lockstep else None, freeze_gc=False)
+                          start_at_ns=None if lockstep else t0, freeze_gc=False,
+                          os_tuning=unit_os_tuning(rt_priority, lockstep))
     ex = Executive(cfg, n_ticks)
+    health.bind(ex)
     try:
         summary = ex.run(step)
     finally:
@@ -233,13 +320,13 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
     write_json(final_path, {
         "unit": "rig", "md": md.tolist(), "aux": aux.tolist(), "end": st, "executive": _timing(summary),
         "links": {"command": adapter.rx.stats(), "status_sent": adapter.status_sent},
-        "faults": log.faults, "states": sm.history, "fault_bits": sm.fault_bits,
+        "faults": log.faults, "alarms": log.alarms, "e2e_delay": e2e.summary(), "states": sm.history, "fault_bits": sm.fault_bits,
         "fault_names": P.FaultBits.describe(sm.fault_bits), "final_state": P.PlatformState.NAMES[sm.state],
     })
     return 0
 
 
 def _timing(summary: dict) -> dict:
-    keep = ("pacing", "period_ns", "n_ticks", "ticks_run", "ticks_skipped", "overruns", "halt_reason", "elapsed_ns",
-            "release_latency_ns", "compute_ns")
+    keep = ("pacing", "period_ns", "n_ticks", "ticks_run", "ticks_skipped", "overruns", "overruns_by_compute", "halt_reason",
+            "elapsed_ns", "release_latency_ns", "compute_ns", "cpu_ns", "os_tuning")
     return {k: summary.get(k) for k in keep}

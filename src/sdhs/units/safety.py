@@ -10,7 +10,7 @@ platform state machine (docs/protocols/platform.md), and the fault log.
   parking -> settled; any fault latches ``fault`` (the platform parks within limits) until an
   explicit reset flag arrives with the legs at rest; it never resumes by itself.
 * :class:`FaultLog`: every fault with time, source and reason, for summary.json and the
-  telemetry events (severity 2).
+  telemetry events (severity 2); alarms likewise (severity 1).
 """
 
 from __future__ import annotations
@@ -24,15 +24,24 @@ from sdhs.net.sequence import SequenceTracker
 WATCHDOG_PERIODS = 20  #: consecutive missing periods that trip a link's watchdog
 LOCKSTEP_TIMEOUT_S = 5.0  #: a lockstep unit gives up after waiting this long for one tick's input
 SEVERITY_FAULT = 2
+SEVERITY_ALARM = 1
 
 
 class FaultLog:
-    """Faults of one unit: [{t, source, reason}], also published as telemetry events."""
+    """Faults of one unit: [{t, source, reason}], also published as telemetry events; and
+    alarms (a limit exceeded that does not stop the run, e.g. the end-to-end delay)."""
 
     def __init__(self, source: str, publisher=None):
         self.source = source
         self.publisher = publisher
         self.faults: list[dict] = []
+        self.alarms: list[dict] = []
+
+    def alarm(self, t: float, reason: str) -> None:
+        a = {"t": float(t), "source": self.source, "reason": reason}
+        self.alarms.append(a)
+        if self.publisher is not None:
+            self.publisher.event({"kind": "alarm", "t": float(t), "reason": f"{self.source}: {reason}"}, severity=SEVERITY_ALARM)
 
     def add(self, t: float, reason: str) -> None:
         f = {"t": float(t), "source": self.source, "reason": reason}
@@ -239,7 +248,7 @@ class PlatformStateMachine:
 
 def parse_faults(items: list[str]) -> list[dict]:
     """'KIND[=VALUE][@T_S]' -> [{kind, value, t}]; ValueError naming the bad item."""
-    kinds = {"packet-loss", "outage", "nan-sample", "kill-dcu", "duplicate", "corrupt", "saturate"}
+    kinds = {"packet-loss", "outage", "nan-sample", "kill-dcu", "duplicate", "reorder", "corrupt", "saturate"}
     out = []
     for it in items:
         s = it.strip()
@@ -261,7 +270,7 @@ def parse_faults(items: list[str]) -> list[dict]:
                 raise ValueError(f"--fault {it}: value must be a number") from None
         if s not in kinds:
             raise ValueError(f"--fault {it}: unknown kind {s!r} (one of {', '.join(sorted(kinds))})")
-        if s in ("packet-loss", "duplicate", "corrupt") and (value is None or not 0 <= value <= 1):
+        if s in ("packet-loss", "duplicate", "reorder", "corrupt") and (value is None or not 0 <= value <= 1):
             raise ValueError(f"--fault {it}: {s} needs a fraction 0..1 (e.g. {s}=0.1)")
         if s == "outage" and (value is None or not value > 0 or t is None):
             raise ValueError(f"--fault {it}: outage needs SECONDS@T (e.g. outage=0.1@0.5)")
@@ -280,20 +289,33 @@ class SendFaults:
         self.rng = random.Random(seed)
         self.loss = sum(f["value"] for f in faults if f["kind"] == "packet-loss")
         self.dup = sum(f["value"] for f in faults if f["kind"] == "duplicate")
+        self.reorder = sum(f["value"] for f in faults if f["kind"] == "reorder")
         self.corrupt = sum(f["value"] for f in faults if f["kind"] == "corrupt")
         self.outages = [(f["t"], f["t"] + f["value"]) for f in faults if f["kind"] == "outage"]
         self.dropped = 0
         self.duplicated = 0
+        self.reordered = 0
         self.corrupted = 0
+        self._held: bytes | None = None
+        self._release: bytes | None = None
 
     def copies(self, t: float, buf: bytearray, n: int) -> int:
-        """How many copies of this datagram to send (0 = drop); may corrupt buf in place."""
+        """How many copies of this datagram to send (0 = drop or hold back); may corrupt buf in place.
+
+        ``reorder``: a datagram held back is sent right after the next one that goes out
+        (:meth:`released`), so it arrives after a newer sequence number."""
         for a, b in self.outages:
             if a <= t < b:
                 self.dropped += 1
                 return 0
         if self.loss and self.rng.random() < self.loss:
             self.dropped += 1
+            return 0
+        if self._held is not None:
+            self._release, self._held = self._held, None
+        elif self.reorder and self.rng.random() < self.reorder:
+            self._held = bytes(buf[:n])
+            self.reordered += 1
             return 0
         if self.corrupt and self.rng.random() < self.corrupt:
             buf[n // 2] ^= 0xFF
@@ -303,5 +325,10 @@ class SendFaults:
             return 2
         return 1
 
+    def released(self) -> bytes | None:
+        """The held-back datagram to send now, after the one just sent (reorder), or None."""
+        out, self._release = self._release, None
+        return out
+
     def stats(self) -> dict:
-        return {"dropped": self.dropped, "duplicated": self.duplicated, "corrupted": self.corrupted}
+        return {"dropped": self.dropped, "duplicated": self.duplicated, "reordered": self.reordered, "corrupted": self.corrupted}

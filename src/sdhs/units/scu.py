@@ -17,9 +17,18 @@ import numpy as np
 from sdhs.net import packets as P
 
 SOURCE_SCU = 2
-SCU_COLUMNS = ["k", "mode", "limiter_flags"] + [f"q_cmd_{i}" for i in range(6)] + [f"leg_cmd_{i}" for i in range(6)] + [
+LINKS = ("location", "status")  #: the links the SCU receives (health columns, sdhs.units.health)
+SCU_HEAD = ["k", "t", "mode", "limiter_flags"] + [f"q_cmd_{i}" for i in range(6)] + [f"leg_cmd_{i}" for i in range(6)] + [
     f"rate_cmd_{i}" for i in range(6)
 ]
+
+
+def scu_record_columns() -> list[str]:
+    from sdhs.units.health import health_columns
+
+    return SCU_HEAD + health_columns(LINKS)
+
+
 DCU_FROZEN = 1
 FLAG_DONE = 2
 STALE_NS = 50_000_000
@@ -37,16 +46,18 @@ def warm_scu(s, hs) -> None:
 
 
 def run_scu(scenario_path, host: str, port: int, status_port: int, rig_addr, pacing: str, record_path, final_path,
-            faults: list[dict], wait_for_go: bool, publish_port: int | None = None, watchdog_periods: int = 20) -> int:
+            faults: list[dict], wait_for_go: bool, publish_port: int | None = None, watchdog_periods: int = 20,
+            rt_priority: int = 0) -> int:
     from sdhs.math.rotations import R_to_cardan_yzx
     from sdhs.platform.limits import NREP
     from sdhs.realtime.executive import Executive, ExecutiveConfig
     from sdhs.telemetry.recorder import StreamRecorder
     from sdhs.telemetry.stream import Publisher
     from sdhs.units import kernels as U
+    from sdhs.units.health import UnitHealth
     from sdhs.units.rig import _timing
     from sdhs.units.safety import FaultLog, LinkReceiver
-    from sdhs.units.supervisor import EXTRA_TICKS, bind_udp, sleep_until_ns, unit_system, wait_go, write_json
+    from sdhs.units.supervisor import EXTRA_TICKS, bind_udp, sleep_until_ns, unit_os_tuning, unit_system, wait_go, write_json
 
     s, hs = unit_system(scenario_path)
     plat = hs.platform
@@ -70,15 +81,18 @@ def run_scu(scenario_path, host: str, port: int, status_port: int, rig_addr, pac
     home_q[:3] = plat.home_p_GP_G
     R_to_cardan_yzx(np.array(plat.home_R_GP, dtype=float), home_q[3:6])
 
-    pub = Publisher(SCU_COLUMNS, source=SOURCE_SCU, host=host, port=publish_port or 0)
+    cols = scu_record_columns()
+    pub = Publisher(cols, source=SOURCE_SCU, host=host, port=publish_port or 0)
     log = FaultLog("scu", pub)
     sock = bind_udp(host, port)
     rx = LinkReceiver("location", sock, P.unpack_location, stale_ns=None if lockstep else STALE_NS, watchdog_periods=watchdog_periods)
     ssock = bind_udp(host, status_port)
     srx = LinkReceiver("status", ssock, P.unpack_status, stale_ns=None if lockstep else STALE_NS, watchdog_periods=watchdog_periods)
     buf = bytearray(P.COMMAND.size)
-    rec = StreamRecorder(record_path, SCU_COLUMNS, meta={"unit": "scu"})
-    row = np.zeros(len(SCU_COLUMNS))
+    health = UnitHealth(LINKS, [rx, srx])
+    i_health = len(SCU_HEAD)
+    rec = StreamRecorder(record_path, cols, meta={"unit": "scu"})
+    row = np.zeros(len(cols))
     st = {"end": "ticks exhausted", "ticks": 0, "parking": False, "t_park": None, "t_detect": None, "holds": 0,
           "t_last_tick": 0.0, "settled": False}
     n_ticks = s.n_steps + EXTRA_TICKS
@@ -142,10 +156,11 @@ def run_scu(scenario_path, host: str, port: int, status_port: int, rig_addr, pac
             sock.sendto(buf, rig_addr)
         except OSError:
             pass
-        row[0], row[1], row[2] = k, mode, lflags
-        row[3:9] = q_cmd
-        row[9:15] = legs_cmd
-        row[15:21] = rates_cmd
+        row[0], row[1], row[2], row[3] = k, t, mode, lflags
+        row[4:10] = q_cmd
+        row[10:16] = legs_cmd
+        row[16:22] = rates_cmd
+        health.fill(row, i_health, k)
         rec.append(row)
         pub.publish(row, t_origin[0])
         st["ticks"] = k + 1
@@ -164,10 +179,10 @@ def run_scu(scenario_path, host: str, port: int, status_port: int, rig_addr, pac
             ex.request_stop()
 
     cfg = ExecutiveConfig(period_ns=int(round(dt * 1e9)), pacing="afap" if lockstep else "realtime",
-                          start_delay_ns=max(0, t0 - time.monotonic_ns()) if not lockstep else None, freeze_gc=False)
-    if not lockstep:
-        cfg = ExecutiveConfig(period_ns=cfg.period_ns, pacing="realtime", start_delay_ns=max(0, t0 - time.monotonic_ns()), freeze_gc=False)
+                          start_at_ns=None if lockstep else t0, freeze_gc=False,
+                          os_tuning=unit_os_tuning(rt_priority, lockstep))
     ex = Executive(cfg, n_ticks)
+    health.bind(ex)
     try:
         summary = ex.run(step)
     finally:

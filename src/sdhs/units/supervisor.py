@@ -50,6 +50,33 @@ def unit_system(scenario_path):
     return system, build_hil(system)
 
 
+def wait_for_monitor_client(url: str, timeout_s: float) -> bool:
+    """Block until a browser is connected to the monitor at ``url`` (its /status.json lists a
+    client) or ``timeout_s`` passes; True if one is."""
+    import urllib.request
+
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            with urllib.request.urlopen(url.rstrip("/") + "/status.json", timeout=1.0) as r:
+                if json.loads(r.read()).get("clients"):
+                    return True
+        except (OSError, ValueError):
+            pass
+        time.sleep(0.1)
+    return False
+
+
+def unit_os_tuning(rt_priority: int, lockstep: bool):
+    """The realtime units' OS tuning: SCHED_FIFO at ``rt_priority`` and mlockall (realtime
+    pacing, rt_priority > 0); what the OS refuses is reported in the unit's executive summary."""
+    from sdhs.realtime.os_tuning import OsTuning
+
+    if lockstep or rt_priority <= 0:
+        return OsTuning()
+    return OsTuning(fifo_priority=int(rt_priority))
+
+
 def parse_address(text: str, field_name: str) -> tuple[str, int]:
     """'HOST:PORT' -> (host, port); ValueError naming the option."""
     host, sep, port = str(text).rpartition(":")
@@ -167,7 +194,8 @@ def _stop(p: subprocess.Popen, timeout_s: float) -> int:
 
 
 def run_distributed(spec, out_dir: Path, pacing: str = "lockstep", faults: list[dict] | None = None,
-                    monitor: bool = False, host: str = "127.0.0.1", quiet: bool = True) -> HilRunOutcome:
+                    monitor: bool = False, host: str = "127.0.0.1", quiet: bool = True, rt_priority: int = 0,
+                    monitor_wait_s: float = 0.0) -> HilRunOutcome:
     """Run a scenario (a validated Scenario) through the three unit processes; write the results folder."""
     from sdhs.config.loader import scenario_yaml
     from sdhs.loops.hil import build_hil
@@ -195,7 +223,7 @@ def run_distributed(spec, out_dir: Path, pacing: str = "lockstep", faults: list[
     for f in faults:
         text = f["kind"] + (f"={f['value']:g}" if f["value"] is not None else "") + (f"@{f['t']:g}" if f["t"] is not None else "")
         fault_args += ["--fault", text]
-    common = ["--scenario", str(scen_path), "--pacing", pacing, "--host", host, "--wait-go"]
+    common = ["--scenario", str(scen_path), "--pacing", pacing, "--host", host, "--wait-go", "--rt-priority", str(int(rt_priority))]
     procs = {}
     monitor_proc = None
     t_start = time.monotonic()
@@ -213,8 +241,15 @@ def run_distributed(spec, out_dir: Path, pacing: str = "lockstep", faults: list[
         if monitor:
             from sdhs.monitor import start_monitor_process
 
-            monitor_proc, url = start_monitor_process([(host, pub_dcu), (host, pub_scu), (host, pub_rig)], host=host, port=0)
+            from sdhs.monitor.server import CHILD_NICE
+
+            # units under SCHED_FIFO preempt it anyway; without that, a lower priority protects them
+            monitor_proc, url = start_monitor_process([(host, pub_dcu), (host, pub_scu), (host, pub_rig)], host=host, port=0,
+                                                      nice=0 if pacing == "realtime" and rt_priority > 0 else CHILD_NICE)
             print(f"monitor: {url}", flush=True)
+            if monitor_wait_s > 0:
+                print(f"monitor: waiting up to {monitor_wait_s:g} s for a browser", flush=True)
+                wait_for_monitor_client(url, monitor_wait_s)
         t0 = time.monotonic_ns() + 100_000_000
         for p in procs.values():
             p.stdin.write(f"go {t0}\n".encode())
@@ -313,30 +348,31 @@ def merge_rows(system, hs, dcu, scu, rig) -> np.ndarray:
     """The in-process HIL loop's telemetry (n_rows, NCOL_HIL) from the three units' rows."""
     from sdhs.dynamics import outputs as O
     from sdhs.loops import hil as H
-    from sdhs.mechanism.kernel import NDISS, NTEL
+    from sdhs.units.rig import rig_mechanism_columns
 
+    diss_names, tel_names = rig_mechanism_columns(system.mech)
     n = 0 if dcu is None else len(dcu["k"])
     data = np.zeros((n + 1, H.NCOL_HIL))
     data[0] = initial_row(system, hs)
     for j in range(n):
         k = int(dcu["k"][j])
         r = data[j + 1]
-        for i in range(O.NCOL):
-            r[i] = dcu[f"c{i}"][j]
+        for i, name in enumerate(O.BASE_COLUMNS):
+            r[i] = dcu[name][j]
         r[H.H_ELOOP] = dcu["E_loop"][j]
         r[H.H_ACTIVE] = dcu["dcu_active"][j]
         ir = _by_tick(rig, k)
         if ir is not None:
             ediss = 0.0
-            for i in range(NDISS):
-                r[O.C_DISS + i] = rig[f"diss_{i}"][ir]
-                ediss += rig[f"diss_{i}"][ir]
+            for i, name in enumerate(diss_names):
+                r[O.C_DISS + i] = rig[name][ir]
+                ediss += rig[name][ir]
             stored = rig["stored"][ir]
             r[O.C_EKIN + 1] = stored
             r[O.C_EKIN + 2] = ediss
             r[O.C_EKIN + 3] = r[O.C_EKIN] + stored + ediss
-            for i in range(NTEL):
-                r[O.C_TEL + i] = rig[f"tel_{i}"][ir]
+            for i, name in enumerate(tel_names):
+                r[O.C_TEL + i] = rig[name][ir]
             for i in range(6):
                 r[H.H_LACT + i] = rig[f"leg_act_{i}"][ir]
             for i, a in enumerate("xyz"):
@@ -416,6 +452,7 @@ def merge_run(system, hs, out_dir: Path, pacing: str, faults: list[dict], codes:
     if killed is not None:
         all_faults.append({"t": killed, "source": "supervisor", "reason": "injected: DCU process killed"})
     all_faults.sort(key=lambda f: f["t"])
+    alarms = sorted([dict(a, severity=1) for f in (dcu_f, scu_f, rig_f) if f for a in f.get("alarms", [])], key=lambda a: a["t"])
     plat = _platform_check(hs, rig)
     scu_end = (scu_f or {}).get("end", {})
     links = {
@@ -436,6 +473,7 @@ def merge_run(system, hs, out_dir: Path, pacing: str, faults: list[dict], codes:
         "wall_time_s": wall,
         "timing": {name: (f or {}).get("executive") for name, f in (("dcu", dcu_f), ("scu", scu_f), ("rig", rig_f))},
         "overruns": {name: ((f or {}).get("executive") or {}).get("overruns") for name, f in (("dcu", dcu_f), ("scu", scu_f), ("rig", rig_f))},
+        "e2e_delay": (rig_f or {}).get("e2e_delay"),
         "links": links,
         "ends": {"dcu": dcu_end, "scu": scu_end, "rig": (rig_f or {}).get("end")},
         "platform": plat,
@@ -446,6 +484,7 @@ def merge_run(system, hs, out_dir: Path, pacing: str, faults: list[dict], codes:
                       "latency_s": (t_park - t_fault) if (t_park is not None and t_fault is not None) else None},
     }
     summary["faults"] = all_faults
+    summary["alarms"] = alarms
     failure = None
     if all_faults:
         if not plat.get("within_stroke", False):

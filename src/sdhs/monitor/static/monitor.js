@@ -303,12 +303,15 @@
 
   function renderFaults() {
     const list = M.mode === "replay" ? (M.replay ? M.replay.visibleFaults : []) : M.faults;
-    const rows = list.slice(-200).reverse().map((f) => `<tr class="fault"><td class="n">${f.t === null || f.t === undefined ? "—" : Number(f.t).toFixed(3)}</td><td>${esc(f.source || "")}</td><td>${esc(f.reason)}</td></tr>`);
+    const isFault = (f) => f.severity === undefined || f.severity === null || f.severity >= 2;
+    const rows = list.slice(-200).reverse().map((f) => `<tr class="${isFault(f) ? "fault" : "alarm"}"><td class="n">${f.t === null || f.t === undefined ? "—" : Number(f.t).toFixed(3)}</td><td>${esc(f.source || "")}</td><td>${isFault(f) ? "" : "alarm: "}${esc(f.reason)}</td></tr>`);
     $("faults").querySelector("tbody").innerHTML = rows.join("") || '<tr><td colspan="3" class="sub">no faults</td></tr>';
     const banner = $("fault-banner");
-    if (list.length) {
-      const f = list[list.length - 1];
-      banner.textContent = "FAULT" + (f.t !== null && f.t !== undefined ? " at t = " + Number(f.t).toFixed(3) + " s" : "") + (f.source ? " [" + f.source + "]" : "") + ": " + f.reason;
+    const faults = list.filter(isFault);
+    const f = faults.length ? faults[faults.length - 1] : list[list.length - 1];
+    if (f) {
+      banner.textContent = (isFault(f) ? "FAULT" : "ALARM") + (f.t !== null && f.t !== undefined ? " at t = " + Number(f.t).toFixed(3) + " s" : "") + (f.source ? " [" + f.source + "]" : "") + ": " + f.reason;
+      banner.classList.toggle("alarm", !isFault(f));
       banner.classList.remove("hidden");
     } else banner.classList.add("hidden");
   }
