@@ -8,9 +8,15 @@ over many short repetitions of a compiled loop over the phase's states; ``*_min`
 repetition) of:
 
 * ``mech_eval``  the mechanism's wrench alone (the relative pose precomputed per state),
-* ``deriv``      one wrench evaluation of the dynamics with the mechanism (what RK4 calls 4x a step),
+* ``deriv``      one wrench evaluation of the dynamics with the mechanism, through the scratch
+  arrays (the general path; the run loop evaluates each step's accepted state once, with the
+  mechanism's diagnostics, and its other three RK stages with deriv_stage),
+* ``deriv_stage`` the same evaluation as an RK stage computes it (for the exact model with the
+  probe/cone on scalars, the same numbers), timed in a loop compiled without reference counting
+  like the integrator that calls it,
 * ``deriv_ext``  the same dynamics with the external (sensor) wrench instead: the dynamics alone,
-* ``update`` / ``telemetry``  mech_update and mech_telemetry (once per step each in the run).
+* ``update`` / ``telemetry``  mech_update and mech_telemetry, each re-running the mechanism's eval
+  for its diagnostics (the run loop reads them from its one evaluation of the step instead).
 
 And the whole paper run (``sdhs run paper``'s compiled loop, RK4 at 1 ms, one telemetry row per
 step): us per step and the realtime factor. ``bench/mechanism_baseline.json``, when present,
@@ -33,7 +39,7 @@ from numba import njit
 from sdhs.config.loader import load_scenario
 from sdhs.dynamics import layout as L
 from sdhs.dynamics import outputs as O
-from sdhs.dynamics.two_body import EXTERNAL, M_RGB, W_PGB, W_VGB, W_WGB, deriv, relative_kinematics
+from sdhs.dynamics.two_body import EXTERNAL, M_RGB, W_PGB, W_VGB, W_WGB, deriv, deriv_stage, relative_kinematics
 from sdhs.loops.ideal import simulate
 from sdhs.mechanism import kernel as K
 from sdhs.mechanism import probe_cone as PC
@@ -45,7 +51,7 @@ BASELINE = HERE / "mechanism_baseline.json"
 REPEATS = 151
 CALLS_PER_REPEAT = 2000
 PHASES = ("free", "contact", "touching", "latched")
-KERNELS = ("mech_eval", "deriv", "deriv_ext", "update", "telemetry")
+KERNELS = ("mech_eval", "deriv", "deriv_stage", "deriv_ext", "update", "telemetry")
 
 
 @njit(cache=True)
@@ -124,6 +130,20 @@ def _loop_deriv(model, bp, mtype, mp, MD, X, md, x, ext, ws, wm, mws, dx, n_call
     return s
 
 
+@njit(cache=True, _nrt=False)  # as the integrator calls it (its callers are compiled so too)
+def _loop_deriv_stage(model, bp, mtype, mp, MD, X, md, x, ext, ws, wm, mws, dx, n_calls):
+    s = 0.0
+    m = X.shape[0]
+    for c in range(n_calls):
+        i = c % m
+        for j in range(md.shape[0]):
+            md[j] = MD[i, j]
+        for j in range(x.shape[0]):
+            x[j] = X[i, j]
+        s += deriv_stage(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx)
+    return s
+
+
 def paper_states(system):
     """(X, MD, phase) after every step of the paper run: x (n, NX), md (n, ND), phase names (n,)."""
     s = system
@@ -184,6 +204,7 @@ def phase_costs(system, X, MD) -> dict:
     loops = {
         "mech_eval": lambda c: _loop_eval(mtype, *A, out_w, out_daux, c),
         "deriv": lambda c: _loop_deriv(s.model, s.bp, mtype, mp, MDc, X, md, x, ext, w.ws, w.wm, w.mws, dx, c),
+        "deriv_stage": lambda c: _loop_deriv_stage(s.model, s.bp, mtype, mp, MDc, X, md, x, ext, w.ws, w.wm, w.mws, dx, c),
         "deriv_ext": lambda c: _loop_deriv(s.model, s.bp, EXTERNAL, mp, MDc, X, md, x, ext, w.ws, w.wm, w.mws, dx, c),
         "update": lambda c: _loop_update(mtype, *A, c),
         "telemetry": lambda c: _loop_telemetry(mtype, *A, tel, c),

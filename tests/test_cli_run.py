@@ -119,3 +119,16 @@ def test_kernel_cache_digest_covers_the_kernel_sources_only():
         assert must in names, must
     # nothing that only Python code reads
     assert not any(n.startswith(("monitor/", "cli/", "report/")) for n in names), sorted(names)
+
+
+def test_a_preset_name_wins_over_a_directory_of_that_name(tmp_path, monkeypatch):
+    from sdhs.config.loader import ScenarioError, scenario_source
+
+    (tmp_path / "paper").mkdir()
+    monkeypatch.chdir(tmp_path)
+    assert scenario_source("paper")[1] == "preset paper"
+    (tmp_path / "mine").mkdir()
+    import pytest
+
+    with pytest.raises(ScenarioError, match="file mine not found"):
+        scenario_source("mine")

@@ -52,6 +52,10 @@ def execute(spec: Scenario, out_dir: Path, t_start: float | None = None, quiet: 
     from sdhs.system import build_system
 
     system = build_system(spec)
+    if spec.run.loop != "hil":
+        from sdhs.runner import load_kernels
+
+        load_kernels(system)  # start-up: the compiled loop loaded before the clock of the steps
     progress = _Progress(quiet)
     t_sim0 = time.perf_counter()
     try:

@@ -54,9 +54,29 @@ def end_reason(code: int, mech_reasons: dict | None = None) -> str:
     return (mech_reasons or {}).get(code, f"mechanism event {code}")
 
 
+def load_kernels(system: System) -> None:
+    """Have the ideal loop's compiled kernels ready (loaded from numba's on-disk cache, or
+    compiled) without advancing anything.
+
+    The first call of a compiled function in a process loads its machine code from the cache
+    (about 17 ms for the loop). That is start-up, not simulation: the command line calls this
+    before it stops its start-up clock, and :func:`run_ideal` before it starts its wall clock
+    (a few microseconds once loaded), so that ``wall_s`` measures the steps alone.
+    """
+    s = system
+    w = O.Workspace()
+    x = s.x0.copy()
+    md = s.mech.md0.copy()
+    ext = np.zeros(6)
+    row = np.zeros((1, O.NCOL))
+    O.fill_row(s.model, s.bp, s.mech.mtype, s.mech.mp, md, x, ext, 0.0, w.kbuf, w.xt, w.ws, w.wm, w.mws, w.xi, w.out, row[0])
+    simulate(s.model, s.integ, s.bp, s.mech.mtype, s.mech.mp, md, x, ext, 0, 0, s.dt, 1, row, *w.args())
+
+
 def run_ideal(system: System, progress: Callable[[int, int], None] | None = None) -> RunResult:
     """Run the ideal (full-digital) loop of a system; progress(steps_done, n_steps) between chunks."""
     s = system
+    load_kernels(s)
     re = s.scenario.run.record_every
     n_rows = s.n_steps // re + 1
     rec = np.zeros((n_rows, O.NCOL))

@@ -42,7 +42,9 @@ def _read_yaml(text: str, where: str) -> dict:
 def scenario_source(ref: str) -> tuple[dict, str]:
     """The raw mapping of a scenario given as a path or a preset name, and where it came from."""
     p = Path(ref)
-    if p.suffix in (".yaml", ".yml") or p.exists():
+    # a file is used as such; a preset name wins over a directory of the same name (`sdhs run
+    # paper` from a folder that holds results/paper-like entries)
+    if p.suffix in (".yaml", ".yml") or p.is_file() or (p.exists() and ref not in preset_names()):
         if not p.is_file():
             raise ScenarioError(f"scenario: file {ref} not found")
         return _read_yaml(p.read_text(), str(p)), str(p)

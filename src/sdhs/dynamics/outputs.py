@@ -20,15 +20,15 @@ from sdhs.dynamics.two_body import (
     W_VGB,
     W_WGB,
     body_to_sensor_wrench,
-    deriv,
-    inertial_states,
+    deriv_diag,
+    inertial_states_from_kinematics,
     kinetic_energy,
     momentum,
     plate_location,
     relative_kinematics,
 )
 from sdhs.math.rotations import R_to_cardan_yzx
-from sdhs.mechanism.kernel import NAUX, NDISS, NTEL, NWS, NXM, mech_telemetry
+from sdhs.mechanism.kernel import NAUX, NDISS, NTEL, NWS, NXM, mech_telemetry_diag
 
 
 def _xyz(name):
@@ -87,7 +87,16 @@ class Workspace:
 @njit(cache=True, _nrt=False)
 def fill_row(model, bp, mtype, mp, md, x, ext, t, kbuf, xt, ws, wm, mws, xi, out, row):
     """Write the telemetry row (NCOL values) of state x at time t. Returns the stored energy."""
-    stored = deriv(model, bp, mtype, mp, md, x, ext, ws, wm, mws, kbuf[NSTAGE_MAX - 1])
+    stored = deriv_diag(model, bp, mtype, mp, md, x, ext, ws, wm, mws, kbuf[NSTAGE_MAX - 1])
+    record_row(model, bp, mtype, mp, md, x, t, stored, ws, wm, mws, xi, out, row)
+    return stored
+
+
+@njit(cache=True, _nrt=False)
+def record_row(model, bp, mtype, mp, md, x, t, stored, ws, wm, mws, xi, out, row):
+    """:func:`fill_row` from an evaluation already made: ws, wm and mws as :func:`deriv_diag` left
+    them for this x and md (relative kinematics, wrench, mechanism diagnostics), ``stored`` the
+    energy it returned. The run loop evaluates each accepted state once and records from that."""
     row[C_T] = t
     # wrench on B (in G, about B's centroid) is in ws[W_F:W_F+6] after deriv
     for i in range(6):
@@ -96,7 +105,7 @@ def fill_row(model, bp, mtype, mp, md, x, ext, t, kbuf, xt, ws, wm, mws, xi, out
     body_to_sensor_wrench(bp, ws, out)
     for i in range(6):
         row[C_FSS + i] = out[i]
-    inertial_states(model, bp, x, ws, wm, xi)
+    inertial_states_from_kinematics(model, x, ws, wm, xi)
     for i in range(L.NBODY):
         row[1 + i] = xi[i]
     for i in range(3):
@@ -126,9 +135,9 @@ def fill_row(model, bp, mtype, mp, md, x, ext, t, kbuf, xt, ws, wm, mws, xi, out
     momentum(bp, xi, ws, out)
     for i in range(6):
         row[C_PN + i] = out[i]
-    # the mechanism's own values, on the relative kinematics (recomputed by inertial_states)
+    # the mechanism's own values, from the diagnostics the evaluation left in mws
     if mtype >= 0:
-        mech_telemetry(
+        mech_telemetry_diag(
             mtype,
             mp,
             md,
@@ -143,7 +152,6 @@ def fill_row(model, bp, mtype, mp, md, x, ext, t, kbuf, xt, ws, wm, mws, xi, out
     else:
         for i in range(NTEL):
             row[C_TEL + i] = 0.0
-    return stored
 
 
 @njit(cache=True, _nrt=False)

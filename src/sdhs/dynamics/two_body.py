@@ -33,7 +33,7 @@ from numba import njit
 
 from sdhs.dynamics import layout as L
 from sdhs.math.rotations import R_to_quat, quat_normalize
-from sdhs.mechanism.kernel import NAUX, mech_eval
+from sdhs.mechanism.kernel import MECH_PROBE_CONE, NAUX, mech_diagnostics, mech_eval, probe_cone_wrench_terms
 
 EXTERNAL = -1  #: mtype for "wrench measured by the sensor, in ext"
 
@@ -58,6 +58,23 @@ W_T1 = 66  # temporaries 66..79
 M_RGB = 0
 
 
+# Helpers of the scalar path (deriv_diag, deriv_stage below). They are inlined: numba's calls
+# between compiled functions are not inlined by LLVM, and tuples returned from a call go through
+# memory. Every inlined copy costs compile time, so they are few and inlined in few places.
+
+
+@njit(cache=True, inline="always")
+def _q2r_terms(x, o):
+    """R(x[o:o+4]) as a row-major 9-tuple, normalised on the fly."""
+    w, a, b, c = x[o], x[o + 1], x[o + 2], x[o + 3]
+    s = 2.0 / (w * w + a * a + b * b + c * c)
+    return (
+        1.0 - s * (b * b + c * c), s * (a * b - w * c), s * (a * c + w * b),
+        s * (a * b + w * c), 1.0 - s * (a * a + c * c), s * (b * c - w * a),
+        s * (a * c - w * b), s * (b * c + w * a), 1.0 - s * (a * a + b * b),
+    )  # fmt: skip
+
+
 @njit(cache=True, inline="always")
 def _q2r(x, o, ws, r):
     """ws[r:r+9] = R(x[o:o+4]) row-major, normalised on the fly."""
@@ -72,6 +89,75 @@ def _q2r(x, o, ws, r):
     ws[r + 6] = s * (a * c - w * b)
     ws[r + 7] = s * (b * c + w * a)
     ws[r + 8] = 1.0 - s * (a * a + b * b)
+
+
+@njit(cache=True, inline="always")
+def _exact_kinematics(bp, x):
+    """The exact model's relative kinematics from the state x as tuples: (R_NA, R_NB, R_NG, R_GB,
+    p_AB_G, R_GN v_AB_N, w_NA_G, v_GB_G, w_GB_G, p_GB_G), :func:`relative_kinematics`'s numbers
+    (the same arithmetic in the same order), on scalars."""
+    A = _q2r_terms(x, L.XA_Q)
+    B = _q2r_terms(x, L.XB_Q)
+    ra = L.R_AG
+    G = (bp[ra], bp[ra + 1], bp[ra + 2], bp[ra + 3], bp[ra + 4], bp[ra + 5], bp[ra + 6], bp[ra + 7], bp[ra + 8])
+    # R_NG = R_NA R_AG
+    N = (
+        A[0] * G[0] + A[1] * G[3] + A[2] * G[6], A[0] * G[1] + A[1] * G[4] + A[2] * G[7], A[0] * G[2] + A[1] * G[5] + A[2] * G[8],
+        A[3] * G[0] + A[4] * G[3] + A[5] * G[6], A[3] * G[1] + A[4] * G[4] + A[5] * G[7], A[3] * G[2] + A[4] * G[5] + A[5] * G[8],
+        A[6] * G[0] + A[7] * G[3] + A[8] * G[6], A[6] * G[1] + A[7] * G[4] + A[8] * G[7], A[6] * G[2] + A[7] * G[5] + A[8] * G[8],
+    )  # fmt: skip
+    # R_GB = R_NG^T R_NB
+    R = (
+        N[0] * B[0] + N[3] * B[3] + N[6] * B[6], N[0] * B[1] + N[3] * B[4] + N[6] * B[7], N[0] * B[2] + N[3] * B[5] + N[6] * B[8],
+        N[1] * B[0] + N[4] * B[3] + N[7] * B[6], N[1] * B[1] + N[4] * B[4] + N[7] * B[7], N[1] * B[2] + N[4] * B[5] + N[7] * B[8],
+        N[2] * B[0] + N[5] * B[3] + N[8] * B[6], N[2] * B[1] + N[5] * B[4] + N[8] * B[7], N[2] * B[2] + N[5] * B[5] + N[8] * B[8],
+    )  # fmt: skip
+    dpx, dpy, dpz = x[L.XB_P] - x[L.XA_P], x[L.XB_P + 1] - x[L.XA_P + 1], x[L.XB_P + 2] - x[L.XA_P + 2]
+    dvx, dvy, dvz = x[L.XB_V] - x[L.XA_V], x[L.XB_V + 1] - x[L.XA_V + 1], x[L.XB_V + 2] - x[L.XA_V + 2]
+    # p_AB_G = R_GN p_AB_N; T0 = R_GN v_AB_N
+    P = (N[0] * dpx + N[3] * dpy + N[6] * dpz, N[1] * dpx + N[4] * dpy + N[7] * dpz, N[2] * dpx + N[5] * dpy + N[8] * dpz)
+    T0 = (N[0] * dvx + N[3] * dvy + N[6] * dvz, N[1] * dvx + N[4] * dvy + N[7] * dvz, N[2] * dvx + N[5] * dvy + N[8] * dvz)
+    # w_NA_G = R_GA w_NA_A (G is fixed to A)
+    wa0, wa1, wa2 = x[L.XA_W], x[L.XA_W + 1], x[L.XA_W + 2]
+    wx = G[0] * wa0 + G[3] * wa1 + G[6] * wa2
+    wy = G[1] * wa0 + G[4] * wa1 + G[7] * wa2
+    wz = G[2] * wa0 + G[5] * wa1 + G[8] * wa2
+    # rate of p_AB_G seen in G: R_GN v_AB_N - w_NA_G x p_AB_G
+    V = (T0[0] - (wy * P[2] - wz * P[1]), T0[1] - (wz * P[0] - wx * P[2]), T0[2] - (wx * P[1] - wy * P[0]))
+    # w_GB_G = R_GB w_NB_B - w_NA_G (the paper's eq. 12, expressed in G)
+    wb0, wb1, wb2 = x[L.XB_W], x[L.XB_W + 1], x[L.XB_W + 2]
+    W = (
+        R[0] * wb0 + R[1] * wb1 + R[2] * wb2 - wx,
+        R[3] * wb0 + R[4] * wb1 + R[5] * wb2 - wy,
+        R[6] * wb0 + R[7] * wb1 + R[8] * wb2 - wz,
+    )
+    pg = L.P_AG_G
+    Q = (P[0] - bp[pg], P[1] - bp[pg + 1], P[2] - bp[pg + 2])
+    return A, B, N, R, P, T0, (wx, wy, wz), V, W, Q
+
+
+@njit(cache=True, inline="always")
+def _put_exact_kinematics(x, kin, ws, wm):
+    """Write an :func:`_exact_kinematics` result into ws and wm where :func:`relative_kinematics` does."""
+    A, B, N, R, P, T0, T1, V, W, Q = kin
+    for i in range(9):
+        ws[W_RNA + i] = A[i]
+        ws[W_RNB + i] = B[i]
+        ws[W_RNG + i] = N[i]
+        ws[W_RGB + i] = R[i]
+    for i in range(3):
+        ws[W_WA + i] = x[L.XA_W + i]
+        ws[W_WB + i] = x[L.XB_W + i]
+        ws[W_PAB + i] = P[i]
+        ws[W_T0 + i] = T0[i]
+        ws[W_T1 + i] = T1[i]
+        ws[W_VGB + i] = V[i]
+        ws[W_WGB + i] = W[i]
+        ws[W_PGB + i] = Q[i]
+    R_GB = wm[M_RGB]
+    for i in range(3):
+        for j in range(3):
+            R_GB[i, j] = R[3 * i + j]
 
 
 @njit(cache=True, inline="always")
@@ -319,6 +405,109 @@ def deriv(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx):
     return stored
 
 
+# The exact model with the probe/cone (the ideal loop's case) has a second path, on scalars:
+# 3x3 matrices as row-major 9-tuples and vectors as 3-tuples, which the compiler keeps in
+# registers (through ws, each number costs a store and a reload). It does the same arithmetic in
+# the same order as deriv (_exact_kinematics mirrors relative_kinematics, _body_wrenches and
+# _exact_rates the equations of motion), so the same bits: tests/test_ideal_loop.py checks the two
+# paths against each other. deriv keeps its own copy: the tuple helpers inlined there as well
+# would cost compile time (numba's inlining is slow) for no gain outside this case.
+
+
+@njit(cache=True, _nrt=False)
+def deriv_diag(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx):
+    """:func:`deriv` (the same dx and stored energy, to the bit) that also leaves the mechanism's
+    diagnostics in mws (:func:`sdhs.mechanism.kernel.mech_diagnostics`), for the mechanism's
+    update and telemetry of this state (the ideal loop's one evaluation of an accepted state)."""
+    if model == L.EXACT and mtype == MECH_PROBE_CONE:
+        kin = _exact_kinematics(bp, x)
+        _put_exact_kinematics(x, kin, ws, wm)
+        _A, _B, N, R, P, _T0, _T1, V, W, Q = kin
+        u, F, M = probe_cone_wrench_terms(mp, md, x[L.AUX : L.AUX + NAUX], Q, R, V, W, mws, dx[L.AUX : L.AUX + NAUX], True)
+        for i in range(3):
+            ws[W_F + i] = F[i]
+            ws[W_M + i] = M[i]
+        MA, MB, FN = _body_wrenches(bp, N, R, P, F, M)
+        _exact_rates(bp, x, MA, MB, FN, dx)
+        return u
+    stored = deriv(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx)
+    if mtype >= 0:
+        mech_diagnostics(
+            mtype, mp, md, x[L.AUX : L.AUX + NAUX], ws[W_PGB : W_PGB + 3], wm[M_RGB], ws[W_VGB : W_VGB + 3],
+            ws[W_WGB : W_WGB + 3], mws,
+        )
+    return stored
+
+
+@njit(cache=True, inline="always")
+def deriv_stage(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx):
+    """:func:`deriv` for an integrator's stage: the same dx and stored energy (to the bit), but ws
+    and wm are left undefined (no caller reads them after a stage); the exact model with the
+    probe/cone runs on the scalar path (:func:`_exact_probe_cone_stage`)."""
+    if model == L.EXACT and mtype == MECH_PROBE_CONE:
+        return _exact_probe_cone_stage(bp, mp, md, x, mws, dx)
+    return deriv(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx)
+
+
+@njit(cache=True, _nrt=False)
+def _exact_probe_cone_stage(bp, mp, md, x, mws, dx):
+    """dx and the stored energy of the exact model with the probe/cone, on scalars, nothing else
+    written (mws is the mechanism's scratch)."""
+    _A, _B, N, R, P, _T0, _T1, V, W, Q = _exact_kinematics(bp, x)
+    u, F, M = probe_cone_wrench_terms(mp, md, x[L.AUX : L.AUX + NAUX], Q, R, V, W, mws, dx[L.AUX : L.AUX + NAUX], False)
+    MA, MB, FN = _body_wrenches(bp, N, R, P, F, M)
+    _exact_rates(bp, x, MA, MB, FN, dx)
+    return u
+
+
+@njit(cache=True, inline="always")
+def _body_wrenches(bp, N, R, P, F, M):
+    """The wrench on B (F = F_B_G, M = M_B_G about B's centroid) as each body's equations take it:
+    (M_A_A, M_B_B, F_B_N), with N = R_NG, R = R_GB, P = p_AB_G."""
+    Fx, Fy, Fz = F
+    # moment on A about its centroid, in G: M_A = -M_B - p_AB x F_B
+    px, py, pz = P
+    mAx = -M[0] - (py * Fz - pz * Fy)
+    mAy = -M[1] - (pz * Fx - px * Fz)
+    mAz = -M[2] - (px * Fy - py * Fx)
+    # to A's frame: M_A_A = R_AG M_A_G
+    ra = L.R_AG
+    MA = (
+        bp[ra + 0] * mAx + bp[ra + 1] * mAy + bp[ra + 2] * mAz,
+        bp[ra + 3] * mAx + bp[ra + 4] * mAy + bp[ra + 5] * mAz,
+        bp[ra + 6] * mAx + bp[ra + 7] * mAy + bp[ra + 8] * mAz,
+    )
+    # B's moment in B: R_BG M_B_G
+    MB = (
+        R[0] * M[0] + R[3] * M[1] + R[6] * M[2],
+        R[1] * M[0] + R[4] * M[1] + R[7] * M[2],
+        R[2] * M[0] + R[5] * M[1] + R[8] * M[2],
+    )
+    # force on B in N: R_NG F_B_G
+    FN = (N[0] * Fx + N[1] * Fy + N[2] * Fz, N[3] * Fx + N[4] * Fy + N[5] * Fz, N[6] * Fx + N[7] * Fy + N[8] * Fz)
+    return MA, MB, FN
+
+
+@njit(cache=True, inline="always")
+def _exact_rates(bp, x, MA, MB, FN, dx):
+    """dx of the exact model's body states (Newton-Euler of A and B) under (M_A_A, M_B_B, F_B_N)."""
+    mA = bp[L.M_A]
+    mB = bp[L.M_B]
+    for i in range(3):
+        dx[L.XA_P + i] = x[L.XA_V + i]
+        dx[L.XB_P + i] = x[L.XB_V + i]
+    dx[L.XA_V + 0] = -FN[0] / mA
+    dx[L.XA_V + 1] = -FN[1] / mA
+    dx[L.XA_V + 2] = -FN[2] / mA
+    dx[L.XB_V + 0] = FN[0] / mB
+    dx[L.XB_V + 1] = FN[1] / mB
+    dx[L.XB_V + 2] = FN[2] / mB
+    _qdot(x, L.XA_Q, x[L.XA_W], x[L.XA_W + 1], x[L.XA_W + 2], dx)
+    _qdot(x, L.XB_Q, x[L.XB_W], x[L.XB_W + 1], x[L.XB_W + 2], dx)
+    _euler(bp, L.J_A, L.JI_A, x, L.XA_W, MA[0], MA[1], MA[2], dx)
+    _euler(bp, L.J_B, L.JI_B, x, L.XB_W, MB[0], MB[1], MB[2], dx)
+
+
 @njit(cache=True, _nrt=False)
 def normalize_state(model, x):
     """Keep the quaternions unit (after each step)."""
@@ -338,6 +527,12 @@ def inertial_states(model, bp, x, ws, wm, out):
     R_NB = R_NG R_GB, w_NB_B = w2. Leaves the relative kinematics in ws/wm.
     """
     relative_kinematics(model, bp, x, ws, wm)
+    inertial_states_from_kinematics(model, x, ws, wm, out)
+
+
+@njit(cache=True, inline="always")
+def inertial_states_from_kinematics(model, x, ws, wm, out):
+    """:func:`inertial_states` with the relative kinematics of x already in ws/wm (from deriv)."""
     if model == L.EXACT:
         for i in range(L.NBODY):
             out[i] = x[i]
@@ -420,7 +615,8 @@ def plate_location(bp, ws, wm, out):
 
 @njit(cache=True, _nrt=False)
 def all_finite(x):
+    """True if no entry of x is NaN or infinite (no early exit: a branch-free loop is cheaper here)."""
+    ok = True
     for i in range(x.shape[0]):
-        if not math.isfinite(x[i]):
-            return False
-    return True
+        ok = ok & math.isfinite(x[i])
+    return ok

@@ -40,6 +40,10 @@ Functions:
   ``END_ALIGNED`` a successful stop).
 * :func:`mech_telemetry` -> ``out_tel`` (:data:`NTEL` values, named per type in
   :mod:`sdhs.mechanism.build`).
+* :func:`mech_diagnostics`, :func:`mech_update_diag`, :func:`mech_telemetry_diag`: for a loop
+  that evaluates each accepted state once: the diagnostics that update and telemetry need are
+  left in ``ws`` (by that evaluation, or by mech_diagnostics), and update and telemetry read them
+  there instead of re-running the eval.
 """
 
 from __future__ import annotations
@@ -51,7 +55,14 @@ from numba import njit
 from sdhs.mechanism.buffer6 import buffer6_eval
 from sdhs.mechanism.plane_contact import plane_core, plane_telemetry, plane_update
 from sdhs.mechanism.probe_cone import probe_cone_telemetry, probe_cone_terms, probe_cone_update
-from sdhs.mechanism.relative_pose import pose_of_q_in_c, pose_of_q_in_c_terms, wrench_on_b, wrench_on_b_terms
+from sdhs.mechanism.relative_pose import (
+    pose_of_q_in_c,
+    pose_of_q_in_c_terms,
+    pose_of_q_in_c_tuples,
+    wrench_on_b,
+    wrench_on_b_terms,
+    wrench_on_b_tuple,
+)
 from sdhs.mechanism.slots import (  # noqa: F401  (re-exported: the run loop reads them here)
     END_ALIGNED,
     END_BOUNCED_OFF,
@@ -171,6 +182,40 @@ def _probe_cone_eval(mp, md, aux, p_GB_G, R_GB, v_GB_G, w_GB_G, ws, out_w, out_d
     return u
 
 
+@njit(cache=True, inline="always")
+def probe_cone_wrench_terms(mp, md, aux, p_GB_G, R_GB, v_GB_G, w_GB_G, ws, out_daux, diag):
+    """The probe/cone's mech_eval on tuples: B's pose and twist relative to G as (p_GB_G (3),
+    R_GB (9, row-major), v_GB_G (3), w_GB_G (3)) in; (U, F_B_G (3), M_B_G (3)) out and d aux/dt
+    into out_daux, the same numbers as :func:`mech_eval`, to the bit (the same kernel). With
+    ``diag`` (a constant at each call) also the diagnostics into ws, as :func:`mech_diagnostics`.
+    For the dynamics' scalar path (two_body.deriv_diag, two_body.deriv_stage).
+
+    The kernel is called exactly as mech_eval calls it (without diagnostics) or as
+    mech_diagnostics does (with them: d aux/dt into ws[WS_DAUX:], then copied), so that numba,
+    which compiles one version of it per set of constant arguments, compiles no third one.
+    """
+    q_on_B = mp[0] > 0.0
+    (px, py, pz, r0, r1, r2, r3, r4, r5, r6, r7, r8, vx, vy, vz, wx, wy, wz) = pose_of_q_in_c_tuples(
+        q_on_B, p_GB_G, R_GB, v_GB_G, w_GB_G
+    )
+    if diag:
+        for i in range(NAUX):
+            ws[WS_DAUX + i] = 0.0
+        u, f0, f1, f2, m0, m1, m2 = probe_cone_terms(
+            mp, md, aux, px, py, pz, r0, r1, r2, r3, r4, r5, r6, r7, r8, vx, vy, vz, wx, wy, wz, ws, ws, WS_DAUX, True
+        )
+        for i in range(NAUX):
+            out_daux[i] = ws[WS_DAUX + i]
+    else:
+        for i in range(NAUX):
+            out_daux[i] = 0.0
+        u, f0, f1, f2, m0, m1, m2 = probe_cone_terms(
+            mp, md, aux, px, py, pz, r0, r1, r2, r3, r4, r5, r6, r7, r8, vx, vy, vz, wx, wy, wz, ws, out_daux, 0, False
+        )
+    o0, o1, o2, o3, o4, o5 = wrench_on_b_tuple(q_on_B, R_GB, px, py, pz, f0, f1, f2, m0, m1, m2)
+    return u, (o0, o1, o2), (o3, o4, o5)
+
+
 @njit(cache=True, _nrt=True)
 def _other_eval(mtype, mp, md, aux, p_GB_G, R_GB, v_GB_G, w_GB_G, ws, out_w, out_daux):
     """mech_eval of the types other than the probe/cone."""
@@ -236,6 +281,35 @@ def mech_eval(mtype, mp, md, aux, p_GB_G, R_GB, v_GB_G, w_GB_G, ws, out_w, out_d
     if mtype == MECH_PROBE_CONE:
         return _probe_cone_eval(mp, md, aux, p_GB_G, R_GB, v_GB_G, w_GB_G, ws, out_w, out_daux)
     return _other_eval(mtype, mp, md, aux, p_GB_G, R_GB, v_GB_G, w_GB_G, ws, out_w, out_daux)
+
+
+@njit(cache=True, _nrt=False)
+def mech_diagnostics(mtype, mp, md, aux, p_GB_G, R_GB, v_GB_G, w_GB_G, ws):
+    """Leave in ws the diagnostics of this state that :func:`mech_update_diag` and
+    :func:`mech_telemetry_diag` read (the probe/cone re-runs its eval for them; the other types'
+    update and telemetry compute their own)."""
+    if mtype == MECH_PROBE_CONE:
+        _probe_cone_refresh(mp, md, aux, p_GB_G, R_GB, v_GB_G, w_GB_G, ws)
+
+
+@njit(cache=True, _nrt=False)
+def mech_update_diag(mtype, mp, md, aux, p_GB_G, R_GB, v_GB_G, w_GB_G, ws, t):
+    """:func:`mech_update` with ws holding this state's diagnostics (:func:`mech_diagnostics`, or
+    an evaluation that left them: two_body.deriv_diag)."""
+    if mtype == MECH_PROBE_CONE:
+        return probe_cone_update(mp, md, aux, ws, t)
+    return _other_update(mtype, mp, md, aux, p_GB_G, R_GB, v_GB_G, w_GB_G, ws, t)
+
+
+@njit(cache=True, _nrt=False)
+def mech_telemetry_diag(mtype, mp, md, aux, p_GB_G, R_GB, v_GB_G, w_GB_G, ws, out_tel):
+    """:func:`mech_telemetry` with ws holding this state's diagnostics (as :func:`mech_update_diag`)."""
+    if mtype == MECH_PROBE_CONE:
+        for i in range(NTEL):
+            out_tel[i] = 0.0
+        probe_cone_telemetry(mp, md, aux, ws, out_tel)
+    else:
+        _other_telemetry(mtype, mp, md, aux, p_GB_G, R_GB, v_GB_G, w_GB_G, ws, out_tel)
 
 
 @njit(cache=True, _nrt=False)

@@ -17,19 +17,18 @@ from numba import njit
 
 from sdhs.mechanism.slots import WS_P, WS_R, WS_V, WS_W, WS_WQ
 
-# The ``*_terms`` twins (inlined into their callers) take or give the pose and the wrench as
-# scalars instead of through ws: the probe/cone's kernel works on scalars alone.
+# The ``*_terms`` / ``*_tuple(s)`` twins (inlined into their callers) take or give the pose and
+# the wrench as scalars instead of through ws: the probe/cone's kernel works on scalars alone.
 
 
 @njit(cache=True, inline="always")
-def pose_of_q_in_c_terms(q_on_B, p_GB_G, R_GB, v_GB_G, w_GB_G):
-    """:func:`pose_of_q_in_c` as an 18-tuple (p (3), R_CQ row-major (9), v (3), w (3)), nothing written."""
-    px, py, pz = p_GB_G[0], p_GB_G[1], p_GB_G[2]
-    vx, vy, vz = v_GB_G[0], v_GB_G[1], v_GB_G[2]
-    wx, wy, wz = w_GB_G[0], w_GB_G[1], w_GB_G[2]
-    r00, r01, r02 = R_GB[0, 0], R_GB[0, 1], R_GB[0, 2]
-    r10, r11, r12 = R_GB[1, 0], R_GB[1, 1], R_GB[1, 2]
-    r20, r21, r22 = R_GB[2, 0], R_GB[2, 1], R_GB[2, 2]
+def pose_of_q_in_c_tuples(q_on_B, p_GB_G, R_GB, v_GB_G, w_GB_G):
+    """:func:`pose_of_q_in_c` from tuples (p, v, w: 3; R_GB: 9, row-major) to an 18-tuple
+    (p (3), R_CQ row-major (9), v (3), w (3)), nothing written."""
+    px, py, pz = p_GB_G
+    vx, vy, vz = v_GB_G
+    wx, wy, wz = w_GB_G
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R_GB
     if q_on_B:
         out = (px, py, pz, r00, r01, r02, r10, r11, r12, r20, r21, r22, vx, vy, vz, wx, wy, wz)
     else:
@@ -47,23 +46,47 @@ def pose_of_q_in_c_terms(q_on_B, p_GB_G, R_GB, v_GB_G, w_GB_G):
 
 
 @njit(cache=True, inline="always")
-def wrench_on_b_terms(q_on_B, R_GB, rx, ry, rz, fx, fy, fz, mqx, mqy, mqz, out_w):
-    """:func:`wrench_on_b` from scalars: (f, mq) the wrench on Q about Q's origin, r = Q's origin in C."""
-    r00, r01, r02 = R_GB[0, 0], R_GB[0, 1], R_GB[0, 2]
-    r10, r11, r12 = R_GB[1, 0], R_GB[1, 1], R_GB[1, 2]
-    r20, r21, r22 = R_GB[2, 0], R_GB[2, 1], R_GB[2, 2]
+def pose_of_q_in_c_terms(q_on_B, p_GB_G, R_GB, v_GB_G, w_GB_G):
+    """:func:`pose_of_q_in_c` as an 18-tuple (p (3), R_CQ row-major (9), v (3), w (3)), nothing written."""
+    return pose_of_q_in_c_tuples(
+        q_on_B,
+        (p_GB_G[0], p_GB_G[1], p_GB_G[2]),
+        (R_GB[0, 0], R_GB[0, 1], R_GB[0, 2], R_GB[1, 0], R_GB[1, 1], R_GB[1, 2], R_GB[2, 0], R_GB[2, 1], R_GB[2, 2]),
+        (v_GB_G[0], v_GB_G[1], v_GB_G[2]),
+        (w_GB_G[0], w_GB_G[1], w_GB_G[2]),
+    )
+
+
+@njit(cache=True, inline="always")
+def wrench_on_b_tuple(q_on_B, R_GB, rx, ry, rz, fx, fy, fz, mqx, mqy, mqz):
+    """:func:`wrench_on_b_terms` as a 6-tuple (force, moment about B's centroid, in G), R_GB a
+    row-major 9-tuple."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R_GB
     if q_on_B:
-        o0, o1, o2, o3, o4, o5 = fx, fy, fz, mqx, mqy, mqz
+        out = (fx, fy, fz, mqx, mqy, mqz)
     else:
         mx = -mqx - (ry * fz - rz * fy)
         my = -mqy - (rz * fx - rx * fz)
         mz = -mqz - (rx * fy - ry * fx)
-        o0 = -(r00 * fx + r01 * fy + r02 * fz)
-        o1 = -(r10 * fx + r11 * fy + r12 * fz)
-        o2 = -(r20 * fx + r21 * fy + r22 * fz)
-        o3 = r00 * mx + r01 * my + r02 * mz
-        o4 = r10 * mx + r11 * my + r12 * mz
-        o5 = r20 * mx + r21 * my + r22 * mz
+        out = (
+            -(r00 * fx + r01 * fy + r02 * fz),
+            -(r10 * fx + r11 * fy + r12 * fz),
+            -(r20 * fx + r21 * fy + r22 * fz),
+            r00 * mx + r01 * my + r02 * mz,
+            r10 * mx + r11 * my + r12 * mz,
+            r20 * mx + r21 * my + r22 * mz,
+        )
+    return out
+
+
+@njit(cache=True, inline="always")
+def wrench_on_b_terms(q_on_B, R_GB, rx, ry, rz, fx, fy, fz, mqx, mqy, mqz, out_w):
+    """:func:`wrench_on_b` from scalars: (f, mq) the wrench on Q about Q's origin, r = Q's origin in C."""
+    o0, o1, o2, o3, o4, o5 = wrench_on_b_tuple(
+        q_on_B,
+        (R_GB[0, 0], R_GB[0, 1], R_GB[0, 2], R_GB[1, 0], R_GB[1, 1], R_GB[1, 2], R_GB[2, 0], R_GB[2, 1], R_GB[2, 2]),
+        rx, ry, rz, fx, fy, fz, mqx, mqy, mqz,
+    )
     out_w[0] = o0
     out_w[1] = o1
     out_w[2] = o2
