@@ -263,6 +263,10 @@ def run_hil(system, progress=None):
          0.0, 0.0, 0.0, w.kbuf, w.xt, w.ws, w.wm, w.mws, w.xi, w.out, rec[0])
     k = 0
     code = 0
+    args = (s.model, s.integ, s.bp, hs.hp, s.mech.mtype, s.mech.mp, md, aux, x, dst, hs.q_plan, hs.tw_plan,
+            plat.geo, plat.lim, lim_state, plat.sp, servo_state, plat.fko, rig, rig_p, rig_R, rws,
+            hs.sensor.sp, sss, rng, w_meas, e_loop)
+    hil_simulate(*args, 0, 0, s.dt, re, rec, w.kbuf, w.xt, w.ws, w.wm, w.mws, w.xi, w.out, pws, pm, st6, rep)  # load: start-up, not simulation
     t0 = time.perf_counter()
     while k < s.n_steps:
         n = min(CHUNK_STEPS, s.n_steps - k)
