@@ -66,7 +66,6 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
     from sdhs.dynamics import outputs as O
     from sdhs.dynamics.two_body import EXTERNAL, W_F, W_VGB, W_WGB, all_finite, sensor_to_body_wrench
     from sdhs.loops.hil import END_NO_CONTACT
-    from sdhs.realtime.executive import Executive, ExecutiveConfig
     from sdhs.sensor.ft_sensor import SAT_ANY
     from sdhs.telemetry.recorder import StreamRecorder
     from sdhs.telemetry.stream import Publisher
@@ -74,7 +73,7 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
     from sdhs.units.health import UnitHealth
     from sdhs.units.rig import SM_P, SM_R, SM_REL, SM_W, _timing, decode_sample
     from sdhs.units.safety import FaultLog, LinkReceiver, SendFaults
-    from sdhs.units.supervisor import bind_udp, sleep_until_ns, unit_os_tuning, unit_system, wait_go, write_json
+    from sdhs.units.supervisor import bind_udp, sleep_until_ns, unit_executive, unit_system, wait_go, write_json
 
     s, hs = unit_system(scenario_path)
     plat = hs.platform
@@ -234,11 +233,7 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
         st["steps"] = k + 1
         st["t_last_tick"] = t
 
-    cfg = ExecutiveConfig(period_ns=int(round(dt * 1e9)), pacing="afap" if lockstep else "realtime",
-                          start_at_ns=None if lockstep else t0, freeze_gc=False,
-                          os_tuning=unit_os_tuning(rt_priority, lockstep))
-    ex = Executive(cfg, s.n_steps + 1)
-    health.bind(ex)
+    ex = unit_executive(dt, s.n_steps + 1, lockstep, t0, rt_priority, health)
     try:
         summary = ex.run(step)
     finally:

@@ -155,7 +155,6 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
     from sdhs.mechanism.kernel import NDISS, NTEL, NXM, mech_telemetry
     from sdhs.platform.limits import LS_CMD, LS_V, LS_Y, NREP
     from sdhs.platform.leg_commands import location_to_leg_commands
-    from sdhs.realtime.executive import Executive, ExecutiveConfig
     from sdhs.sensor.ft_sensor import SAT_ANY, SP_SAT
     from sdhs.telemetry.recorder import StreamRecorder
     from sdhs.telemetry.stream import Publisher
@@ -163,7 +162,7 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
     from sdhs.units.health import UnitHealth
     from sdhs.units.platform_adapter import PlatformAdapter
     from sdhs.units.safety import FaultLog, PlatformStateMachine
-    from sdhs.units.supervisor import EXTRA_TICKS, bind_udp, sleep_until_ns, unit_os_tuning, unit_system, wait_go, write_json
+    from sdhs.units.supervisor import EXTRA_TICKS, bind_udp, sleep_until_ns, unit_executive, unit_system, wait_go, write_json
 
     s, hs = unit_system(scenario_path)
     plat = hs.platform
@@ -307,11 +306,7 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
             st["end"] = f"rig end code {int(code)}"
             ex.request_stop()
 
-    cfg = ExecutiveConfig(period_ns=int(round(dt * 1e9)), pacing="afap" if lockstep else "realtime",
-                          start_at_ns=None if lockstep else t0, freeze_gc=False,
-                          os_tuning=unit_os_tuning(rt_priority, lockstep))
-    ex = Executive(cfg, n_ticks)
-    health.bind(ex)
+    ex = unit_executive(dt, n_ticks, lockstep, t0, rt_priority, health)
     try:
         summary = ex.run(step)
     finally:

@@ -38,16 +38,15 @@ class FaultLog:
         self.alarms: list[dict] = []
 
     def alarm(self, t: float, reason: str) -> None:
-        a = {"t": float(t), "source": self.source, "reason": reason}
-        self.alarms.append(a)
-        if self.publisher is not None:
-            self.publisher.event({"kind": "alarm", "t": float(t), "reason": f"{self.source}: {reason}"}, severity=SEVERITY_ALARM)
+        self._log(self.alarms, "alarm", SEVERITY_ALARM, t, reason)
 
     def add(self, t: float, reason: str) -> None:
-        f = {"t": float(t), "source": self.source, "reason": reason}
-        self.faults.append(f)
+        self._log(self.faults, "fault", SEVERITY_FAULT, t, reason)
+
+    def _log(self, entries: list, kind: str, severity: int, t: float, reason: str) -> None:
+        entries.append({"t": float(t), "source": self.source, "reason": reason})
         if self.publisher is not None:
-            self.publisher.event({"kind": "fault", "t": float(t), "reason": f"{self.source}: {reason}"}, severity=SEVERITY_FAULT)
+            self.publisher.event({"kind": kind, "t": float(t), "reason": f"{self.source}: {reason}"}, severity=severity)
 
 
 class LinkReceiver:

@@ -50,14 +50,13 @@ def run_scu(scenario_path, host: str, port: int, status_port: int, rig_addr, pac
             rt_priority: int = 0) -> int:
     from sdhs.math.rotations import R_to_cardan_yzx
     from sdhs.platform.limits import NREP
-    from sdhs.realtime.executive import Executive, ExecutiveConfig
     from sdhs.telemetry.recorder import StreamRecorder
     from sdhs.telemetry.stream import Publisher
     from sdhs.units import kernels as U
     from sdhs.units.health import UnitHealth
     from sdhs.units.rig import _timing
     from sdhs.units.safety import FaultLog, LinkReceiver
-    from sdhs.units.supervisor import EXTRA_TICKS, bind_udp, sleep_until_ns, unit_os_tuning, unit_system, wait_go, write_json
+    from sdhs.units.supervisor import EXTRA_TICKS, bind_udp, sleep_until_ns, unit_executive, unit_system, wait_go, write_json
 
     s, hs = unit_system(scenario_path)
     plat = hs.platform
@@ -178,11 +177,7 @@ def run_scu(scenario_path, host: str, port: int, status_port: int, rig_addr, pac
             st["end"] = "parked after a fault"
             ex.request_stop()
 
-    cfg = ExecutiveConfig(period_ns=int(round(dt * 1e9)), pacing="afap" if lockstep else "realtime",
-                          start_at_ns=None if lockstep else t0, freeze_gc=False,
-                          os_tuning=unit_os_tuning(rt_priority, lockstep))
-    ex = Executive(cfg, n_ticks)
-    health.bind(ex)
+    ex = unit_executive(dt, n_ticks, lockstep, t0, rt_priority, health)
     try:
         summary = ex.run(step)
     finally:

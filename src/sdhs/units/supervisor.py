@@ -67,14 +67,20 @@ def wait_for_monitor_client(url: str, timeout_s: float) -> bool:
     return False
 
 
-def unit_os_tuning(rt_priority: int, lockstep: bool):
-    """The realtime units' OS tuning: SCHED_FIFO at ``rt_priority`` and mlockall (realtime
-    pacing, rt_priority > 0); what the OS refuses is reported in the unit's executive summary."""
+def unit_executive(dt: float, n_ticks: int, lockstep: bool, t0_ns: int, rt_priority: int, health):
+    """A unit's executive: ``afap`` in lockstep (the waits are in the step), else realtime with
+    tick 0 at the absolute time ``t0_ns`` (the unit's phase) and, for ``rt_priority`` > 0,
+    SCHED_FIFO at that priority (what the OS refuses is reported in its summary); ``health``
+    (:class:`sdhs.units.health.UnitHealth`) reads its per-tick record."""
+    from sdhs.realtime.executive import Executive, ExecutiveConfig
     from sdhs.realtime.os_tuning import OsTuning
 
-    if lockstep or rt_priority <= 0:
-        return OsTuning()
-    return OsTuning(fifo_priority=int(rt_priority))
+    tuning = OsTuning() if lockstep or rt_priority <= 0 else OsTuning(fifo_priority=int(rt_priority))
+    cfg = ExecutiveConfig(period_ns=int(round(dt * 1e9)), pacing="afap" if lockstep else "realtime",
+                          start_at_ns=None if lockstep else t0_ns, freeze_gc=False, os_tuning=tuning)
+    ex = Executive(cfg, n_ticks)
+    health.bind(ex)
+    return ex
 
 
 def parse_address(text: str, field_name: str) -> tuple[str, int]:
@@ -354,13 +360,14 @@ def merge_rows(system, hs, dcu, scu, rig) -> np.ndarray:
     n = 0 if dcu is None else len(dcu["k"])
     data = np.zeros((n + 1, H.NCOL_HIL))
     data[0] = initial_row(system, hs)
+    if n:
+        for i, name in enumerate(O.BASE_COLUMNS):
+            data[1:, i] = dcu[name]
+        data[1:, H.H_ELOOP] = dcu["E_loop"]
+        data[1:, H.H_ACTIVE] = dcu["dcu_active"]
     for j in range(n):
         k = int(dcu["k"][j])
         r = data[j + 1]
-        for i, name in enumerate(O.BASE_COLUMNS):
-            r[i] = dcu[name][j]
-        r[H.H_ELOOP] = dcu["E_loop"][j]
-        r[H.H_ACTIVE] = dcu["dcu_active"][j]
         ir = _by_tick(rig, k)
         if ir is not None:
             ediss = 0.0
