@@ -7,6 +7,12 @@ wall time (``compute_ns``: includes any time the thread was descheduled) and CPU
 the overruns and how many of them the unit's own compute caused (CPU time above a period), the
 skipped ticks, and the end-to-end delay (sensor sample -> applied leg command). Repeated
 ``REPEATS`` times; medians of the per-run figures.
+
+The reference measured in the same session is the machine's floor: three processes with the
+same executive, priority, phases (0, 0.3, 0.6 ms) and CPU-latency setting as the units, whose
+step is a fixed few microseconds of Python (``FLOOR_WORK``). Their CPU time per tick at p99.9
+is what this machine charges a 1 kHz Python loop for doing almost nothing (interrupts,
+cache refills after each sleep); the units' figures are compared with it.
 """
 
 from __future__ import annotations
@@ -20,6 +26,23 @@ from pathlib import Path
 
 REPEATS = 3
 UNITS = ("dcu", "scu", "rig")
+FLOOR_TICKS = 12_000
+FLOOR_WORK = 100  #: loop iterations of the floor's step (a few microseconds of Python, warm)
+FLOOR_CODE = """
+import json, sys, time
+from sdhs.realtime.executive import Executive, ExecutiveConfig
+from sdhs.realtime.os_tuning import OsTuning
+t0, n, work = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
+def step(k):
+    s = 0.0
+    for i in range(work):
+        s += i * 0.5
+cfg = ExecutiveConfig(period_ns=1_000_000, pacing="realtime", start_at_ns=t0, freeze_gc=False,
+                      os_tuning=OsTuning(fifo_priority=80, cpu_dma_latency_us=0))
+ex = Executive(cfg, n)
+sm = ex.run(step)
+print(json.dumps({"cpu_ns": sm["cpu_ns"], "overruns": sm["overruns"], "ticks_skipped": sm["ticks_skipped"]}))
+"""
 
 
 def _one() -> dict:
@@ -45,7 +68,22 @@ def _one() -> dict:
     return out
 
 
+def _floor() -> dict:
+    """Three trivial units at the units' phases, priority and latency setting (see the module doc)."""
+    import time
+
+    t0 = time.monotonic_ns() + 1_500_000_000
+    procs = [subprocess.Popen([sys.executable, "-c", FLOOR_CODE, str(t0 + ph), str(FLOOR_TICKS), str(FLOOR_WORK)],
+                              stdout=subprocess.PIPE, text=True) for ph in (0, 300_000, 600_000)]
+    outs = [json.loads(p.communicate(timeout=120)[0]) for p in procs]
+    return {"cpu_p50_us": statistics.median(o["cpu_ns"]["p50"] for o in outs) * 1e-3,
+            "cpu_p99_us": statistics.median(o["cpu_ns"]["p99"] for o in outs) * 1e-3,
+            "cpu_p999_us": statistics.median(o["cpu_ns"]["p99_9"] for o in outs) * 1e-3,
+            "overruns": sum(o["overruns"] for o in outs), "ticks_skipped": sum(o["ticks_skipped"] for o in outs)}
+
+
 def run() -> dict:
+    floors = [_floor() for _ in range(REPEATS)]
     runs = [_one() for _ in range(REPEATS)]
     summary = {}
     for u in UNITS:
@@ -66,6 +104,7 @@ def run() -> dict:
     e2e = [r["e2e"]["stats_ns"] for r in runs if r.get("e2e") and r["e2e"]["stats_ns"]["count"]]
     summary["e2e_p50_ms"] = statistics.median(x["p50"] for x in e2e) * 1e-6 if e2e else None
     summary["e2e_p99_ms"] = statistics.median(x["p99"] for x in e2e) * 1e-6 if e2e else None
+    summary["floor"] = {k: statistics.median(f[k] for f in floors) for k in floors[0]}
     summary["verdicts"] = [r["verdict"] for r in runs]
     summary["captured"] = [r["captured"] for r in runs]
     return {"summary": summary, "runs": runs}
@@ -78,6 +117,10 @@ def report(r: dict) -> str:
              "| unit | wall p50 (us) | wall p99.9 (us) | CPU p50 (us) | CPU p99 (us) | CPU p99.9 (us) | p99.9 / step | "
              "overruns | by own compute | skipped | SCHED_FIFO |",
              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    f = s["floor"]
+    lines.append(f"| floor (trivial step, 3 processes) | | | {f['cpu_p50_us']:.0f} | {f['cpu_p99_us']:.0f} | "
+                 f"{f['cpu_p999_us']:.0f} | {f['cpu_p999_us'] / 1e3 * 100:.0f} % | {f['overruns']:g} | | "
+                 f"{f['ticks_skipped']:g} | |")
     for u in UNITS:
         x = s[u]
         lines.append(f"| {u} | {x['compute_p50_us']:.0f} | {x['compute_p999_us']:.0f} | {x['cpu_p50_us']:.0f} | {x['cpu_p99_us']:.0f} | "
@@ -85,5 +128,6 @@ def report(r: dict) -> str:
                      f"{x['overruns_by_compute']:g} | {x['ticks_skipped']:g} | {x['sched_fifo']} |")
     if s["e2e_p50_ms"] is not None:
         lines.append(f"\nend-to-end delay (sample -> applied command): p50 {s['e2e_p50_ms']:.2f} ms, p99 {s['e2e_p99_ms']:.2f} ms")
+    lines.append(f"units' CPU p99.9 / floor's: " + ", ".join(f"{u} {s[u]['cpu_p999_us'] / f['cpu_p999_us']:.1f}x" for u in UNITS))
     lines.append(f"verdicts: {s['verdicts']}; captured: {s['captured']}")
     return "\n".join(lines)

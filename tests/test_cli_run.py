@@ -119,6 +119,8 @@ def test_kernel_cache_digest_covers_the_kernel_sources_only():
         assert must in names, must
     # nothing that only Python code reads
     assert not any(n.startswith(("monitor/", "cli/", "report/")) for n in names), sorted(names)
+    # the unit processes' Python glue calls kernels but compiles none
+    assert not {"units/rig.py", "units/dcu.py", "units/scu.py", "runner.py"} & names, sorted(names)
 
 
 def test_a_preset_name_wins_over_a_directory_of_that_name(tmp_path, monkeypatch):

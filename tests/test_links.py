@@ -142,6 +142,60 @@ def test_recorder_round_trip_and_parquet(tmp_path):
     assert stream_to_parquet(tmp_path / "x.arrows", tmp_path / "x.parquet") == 100
 
 
+def test_preallocated_recorder_round_trip_overflow_and_compaction(tmp_path):
+    cols = ["k", "a", "b"]
+    path = tmp_path / "p.arrows"
+    rec = StreamRecorder(path, cols, rows=50, capacity=7, meta={"unit": "x"})
+    big = path.stat().st_size
+    assert big > 50 * 3 * 8  # the 50 rows are in the file from the start
+    for i in range(30):
+        rec.append(np.array([i, 2.0 * i, -1.0 * i]))
+    t = read_stream_file(path)  # while it runs: exactly the rows written so far
+    assert t.num_rows == 30 and t.column_names == cols and t.column("a").to_pylist()[-1] == 58.0
+    for i in range(30, 80):  # 30 more than preallocated: they go to flushed batches
+        rec.append(np.array([i, 2.0 * i, -1.0 * i]))
+    rec.close()
+    t = read_stream_file(path)
+    assert t.num_rows == 80 and t.column("k").to_pylist() == list(range(80))
+    assert t.column("b").to_pylist() == [-1.0 * i for i in range(80)]
+    assert (t.schema.metadata or {})[b"sdhs.unit"] == b"x"
+    import pyarrow.ipc as ipc
+
+    with open(path, "rb") as f:  # compacted at the clean close: one batch of the 80 rows
+        batches = list(ipc.open_stream(f))
+    assert [b.num_rows for b in batches] == [80]
+    with pytest.raises(ValueError, match="recorder.rows"):
+        StreamRecorder(tmp_path / "bad.arrows", cols, rows=0)
+
+
+def test_preallocated_recorder_loses_nothing_on_kill_9(tmp_path):
+    path = tmp_path / "m.arrows"
+    code = textwrap.dedent(
+        f"""
+        import sys, numpy as np
+        from sdhs.telemetry.recorder import StreamRecorder
+        rec = StreamRecorder({str(path)!r}, ["k", "v"], rows=100_000)
+        row = np.zeros(2)
+        for i in range(1000):
+            row[0], row[1] = i, 3.0 * i
+            rec.append(row)
+        print("appended 1000", flush=True)
+        sys.stdin.readline()  # hold, never closing the recorder
+        """
+    )
+    p = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline().strip() == "appended 1000"
+        os.kill(p.pid, signal.SIGKILL)
+        p.wait(timeout=10)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    t = read_stream_file(path)
+    assert t.column("k").to_pylist() == list(range(1000))  # every row, none lost, none extra
+    assert t.column("v").to_pylist() == [3.0 * i for i in range(1000)]
+
+
 def test_recorder_survives_kill_9_losing_at_most_100ms(tmp_path):
     path = tmp_path / "k.arrows"
     code = textwrap.dedent(

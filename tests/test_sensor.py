@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from numba import njit
 from pydantic import ValidationError
+from reference_prng import ref_normals
 from scipy import signal
 
 from sdhs.config.sensor import SensorSpec
@@ -17,7 +18,7 @@ from sdhs.sensor import SAT_ANY, sensor_apply, sensor_init, sensor_run, sensor_s
 STEP_S = 1e-3
 
 
-def reference_sensor(spec: SensorSpec, params, wrench_true_seq, rng):
+def reference_sensor(spec: SensorSpec, params, wrench_true_seq):
     """Plain NumPy/SciPy version of the whole chain, vectorised over time, from the spec."""
     w = np.asarray(wrench_true_seq, float)
     y = signal.lfilter(params.filter_b, params.filter_a, w, axis=0)
@@ -26,8 +27,8 @@ def reference_sensor(spec: SensorSpec, params, wrench_true_seq, rng):
     d[n:] = y[: len(y) - n]
     v = d + np.array(spec.bias_force + spec.bias_torque)
     std = np.array(spec.noise_std_force + spec.noise_std_torque)
-    if np.any(std > 0):
-        v = v + std * rng.standard_normal(w.shape)
+    if np.any(std > 0):  # the compiled step's generator, drawn in row-major order (tests/test_prng.py)
+        v = v + std * ref_normals(spec.seed, w.size).reshape(w.shape)
     lim = np.full(6, np.inf)
     if spec.saturation_force is not None:
         lim[:3] = spec.saturation_force
@@ -260,7 +261,7 @@ def test_compiled_matches_numpy_reference(discretisation):
     w = np.column_stack([50 * np.sin(2 * np.pi * f * t + f) for f in (1.0, 3.0, 7.0, 0.5, 2.0, 11.0)])
     w[:, 3:] /= 20.0
     out, flags = sensor_apply(params, w)
-    ref, ref_flags = reference_sensor(spec, params, w, params.make_rng())
+    ref, ref_flags = reference_sensor(spec, params, w)
     assert flags.any() and (~flags.astype(bool)).any()  # the case exercises both branches
     np.testing.assert_array_equal(flags, ref_flags)
     # same operations in the same order (DF2T as lfilter, noise drawn in row-major order): bit-identical

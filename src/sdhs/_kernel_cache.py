@@ -3,7 +3,7 @@
 numba's on-disk cache (``cache=True``) is invalidated per source file, not per dependency:
 a kernel in one module that inlined a function from another module that has since changed
 would be loaded stale. sdhs therefore keys its cache directory by a digest of the source
-files kernels compile from (those that use numba and every sdhs module they import,
+files kernels compile from (those that import numba and every sdhs module they import,
 transitively), so that any change to any kernel gives a fresh cache, an unchanged tree reuses
 the warm one, and editing the CLI, the monitor or the reports does not recompile anything. Set before numba compiles anything (at ``import sdhs``).
 """
@@ -16,6 +16,7 @@ import re
 from pathlib import Path
 
 
+_USES_NUMBA = re.compile(rb"^[ \t]*(?:import|from)[ \t]+numba\b", re.M)
 _IMPORT = re.compile(rb"^(?:from\s+(sdhs(?:\.\w+)*)\s+import\s+([\w, ()]+)|import\s+(sdhs(?:\.\w+)*))", re.M)
 
 
@@ -29,11 +30,11 @@ def _module_file(pkg_dir: Path, dotted: str) -> Path | None:
 
 
 def kernel_sources(pkg_dir: Path) -> list[Path]:
-    """The files that numba kernels may compile from: every module that mentions numba, and
+    """The files that numba kernels may compile from: every module that imports numba, and
     every sdhs module those import at module level, transitively (a kernel sees only module
     globals, and freezes them into its compiled code; imports inside Python functions are
     not visible to kernels and are not followed)."""
-    todo = [p for p in pkg_dir.rglob("*.py") if b"numba" in p.read_bytes()]
+    todo = [p for p in pkg_dir.rglob("*.py") if _USES_NUMBA.search(p.read_bytes())]
     seen: set[Path] = set()
     while todo:
         p = todo.pop()

@@ -69,7 +69,7 @@ def rig_cmd(
     publish_port: int = typer.Option(0, "--publish-port", help="telemetry publisher port (0: any)"),
     fault: list[str] = typer.Option([], "--fault", metavar="KIND[=VALUE][@T]", help="fault to inject (nan-sample@T, saturate@T)"),
     wait_go_: bool = typer.Option(False, "--wait-go", help="print 'ready', then wait for 'go T0_NS' on stdin"),
-    rt_priority: int = typer.Option(0, "--rt-priority", metavar="N", help="realtime pacing: SCHED_FIFO priority 1..99 and mlockall (0: none; refused -> reported)"),
+    rt_priority: int = typer.Option(0, "--rt-priority", metavar="N", help="realtime pacing: SCHED_FIFO priority 1..99 and CPU wake-up latency 0 (/dev/cpu_dma_latency) (0: neither; refused -> reported)"),
 ) -> None:
     """The virtual docking simulator: --hold-wrench serves a constant wrench over RDT; with --scenario it is the HIL rig."""
     if hold_wrench is not None:
@@ -106,7 +106,7 @@ def scu_cmd(
     fault: list[str] = typer.Option([], "--fault", metavar="KIND[=VALUE][@T]"),
     watchdog: int = typer.Option(20, "--watchdog", help="missing periods that trip the location watchdog"),
     wait_go_: bool = typer.Option(False, "--wait-go"),
-    rt_priority: int = typer.Option(0, "--rt-priority", metavar="N", help="realtime pacing: SCHED_FIFO priority 1..99 and mlockall (0: none; refused -> reported)"),
+    rt_priority: int = typer.Option(0, "--rt-priority", metavar="N", help="realtime pacing: SCHED_FIFO priority 1..99 and CPU wake-up latency 0 (/dev/cpu_dma_latency) (0: neither; refused -> reported)"),
 ) -> None:
     """The servo control unit: location -> IK -> limiter -> leg commands; parks on faults."""
     from sdhs.units.scu import run_scu
@@ -130,7 +130,7 @@ def dcu_cmd(
     fault: list[str] = typer.Option([], "--fault", metavar="KIND[=VALUE][@T]", help="location-link faults: packet-loss, outage, duplicate, corrupt"),
     watchdog: int = typer.Option(20, "--watchdog", help="missing periods that trip the sensor watchdog"),
     wait_go_: bool = typer.Option(False, "--wait-go"),
-    rt_priority: int = typer.Option(0, "--rt-priority", metavar="N", help="realtime pacing: SCHED_FIFO priority 1..99 and mlockall (0: none; refused -> reported)"),
+    rt_priority: int = typer.Option(0, "--rt-priority", metavar="N", help="realtime pacing: SCHED_FIFO priority 1..99 and CPU wake-up latency 0 (/dev/cpu_dma_latency) (0: neither; refused -> reported)"),
 ) -> None:
     """The docking control unit: sensor sample -> virtual bodies -> location q."""
     from sdhs.units.dcu import run_dcu
@@ -152,7 +152,7 @@ def hil_cmd(
     monitor: bool = typer.Option(False, "--monitor", help="start the live monitor on the units' telemetry"),
     monitor_wait: float = typer.Option(0.0, "--monitor-wait", metavar="S", help="with --monitor: hold the start until a browser has the page open, at most S seconds (<= 60)"),
     host: str = typer.Option("127.0.0.1", "--host", help="address of every unit"),
-    rt_priority: int = typer.Option(80, "--rt-priority", metavar="N", help="realtime pacing: the units' SCHED_FIFO priority 1..99, with mlockall (0: none); what the OS refuses is reported in summary.json"),
+    rt_priority: int = typer.Option(80, "--rt-priority", metavar="N", help="realtime pacing: the units' SCHED_FIFO priority 1..99, with CPU wake-up latency 0 (/dev/cpu_dma_latency) (0: neither); what the OS refuses is reported in summary.json"),
 ) -> None:
     """Distributed HIL: rig, SCU and DCU as processes over UDP; writes the results folder."""
     from sdhs.config.loader import ScenarioError, load_scenario

@@ -21,7 +21,9 @@ import json
 import math
 import struct
 import zlib
-from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
 
 HEADER = struct.Struct(">IIqq")
 CRC = struct.Struct(">I")
@@ -70,13 +72,11 @@ def _check(data, st: struct.Struct, magic: int, name: str):
 
 
 def _finite(vals, name):
-    for v in vals:
-        if not math.isfinite(v):
-            raise PacketError("value", f"{name}: non-finite value")
+    if not all(map(math.isfinite, vals)):
+        raise PacketError("value", f"{name}: non-finite value")
 
 
-@dataclass(frozen=True)
-class Location:
+class Location(NamedTuple):
     seq: int
     t_send_ns: int
     t_origin_ns: int
@@ -98,8 +98,7 @@ def unpack_location(data) -> Location:
     return Location(f[1], f[2], f[3], f[4], f[5], f[6:12], f[12:18])
 
 
-@dataclass(frozen=True)
-class Command:
+class Command(NamedTuple):
     seq: int
     t_send_ns: int
     t_origin_ns: int
@@ -121,8 +120,7 @@ def unpack_command(data) -> Command:
     return Command(f[1], f[2], f[3], f[4], f[5], f[6:12], f[12:18])
 
 
-@dataclass(frozen=True)
-class Status:
+class Status(NamedTuple):
     seq: int
     t_send_ns: int
     t_origin_ns: int
@@ -182,17 +180,17 @@ class FramePacker:
         self.buf = bytearray(self.size)
         self.schema_id = schema_id
         self.source = source
-        self._values = struct.Struct(f">{n}d")
+        self._values = np.frombuffer(self.buf, dtype=">f8", count=n, offset=FRAME_HEAD.size)  # big-endian, in place
+        self._view = memoryview(self.buf)
 
     def pack(self, seq: int, t_send_ns: int, t_origin_ns: int, values) -> memoryview:
         FRAME_HEAD.pack_into(self.buf, 0, MAGIC_FRAME, seq & 0xFFFFFFFF, t_send_ns, t_origin_ns, self.schema_id, self.source, self.n)
-        self._values.pack_into(self.buf, FRAME_HEAD.size, *values)
+        self._values[:] = values  # one byte-swapping copy, not n Python floats
         _finish(self.buf, self.size)
-        return memoryview(self.buf)
+        return self._view
 
 
-@dataclass(frozen=True)
-class Frame:
+class Frame(NamedTuple):
     seq: int
     t_send_ns: int
     t_origin_ns: int

@@ -33,9 +33,11 @@ Arrays (float64, built once by :func:`build_sensor`, state by :func:`sensor_init
 
 * ``sp`` parameters, layout ``SP_*`` below; ``ss`` state, layout ``SS_*`` (filter states,
   ring-buffer head, ring buffer of ``6 * delay_steps`` values).
-* The noise comes from a ``numpy.random.Generator`` passed into the compiled step (numba draws
-  the same stream as NumPy: ``standard_normal`` six times per step, axis order 0..5, only when
-  some noise std is non-zero); seed it with :meth:`SensorParams.make_rng`.
+* The noise comes from a generator state passed into the compiled step: a uint64[4] array of
+  :mod:`sdhs.math.prng` (xoshiro256**, standard normals by Box-Muller), drawn six times per
+  step in axis order 0..5, only when some noise std is non-zero; seed it with
+  :meth:`SensorParams.make_rng`. (A ``numpy.random.Generator`` would cost about 10 us per
+  call of the rig's tick just to be passed in.)
 
 :func:`sensor_step` returns status flags: bit i (``1 << i``) is set when axis i saturated.
 """
@@ -47,6 +49,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
+
+from sdhs.math.prng import rng_normal, rng_state
 
 NAXES = 6
 
@@ -94,9 +98,10 @@ class SensorParams:
     filter_b: tuple[float, float, float]
     filter_a: tuple[float, float, float]
 
-    def make_rng(self) -> np.random.Generator:
-        """A fresh generator for this sensor's noise: the same seed gives the same stream."""
-        return np.random.default_rng(self.seed)
+    def make_rng(self) -> np.ndarray:
+        """A fresh generator state (:func:`sdhs.math.prng.rng_state`) for this sensor's noise:
+        the same seed gives the same stream."""
+        return rng_state(self.seed)
 
 
 def filter_coefficients(
@@ -205,7 +210,7 @@ def sensor_init(params: SensorParams, wrench0=None) -> np.ndarray:
 def sensor_step(sp, ss, rng, wrench_true, out_wrench_meas):
     """One sample: ``out_wrench_meas`` (6,) from ``wrench_true`` (6,), both (F_S_S, M_S_S).
 
-    Updates ``ss`` in place, draws from ``rng`` (a numpy Generator) when noise is on, allocates
+    Updates ``ss`` in place, draws from ``rng`` (a :mod:`sdhs.math.prng` state) when noise is on, allocates
     nothing. Returns the status flags (bit i: axis i saturated).
     """
     b0 = sp[SP_B0]
@@ -233,7 +238,7 @@ def sensor_step(sp, ss, rng, wrench_true, out_wrench_meas):
         # bias + white noise
         v += sp[SP_BIAS + i]
         if noise_on:
-            v += sp[SP_NOISE_STD + i] * rng.standard_normal()
+            v += sp[SP_NOISE_STD + i] * rng_normal(rng)
         # saturation
         lim = sp[SP_SAT + i]
         if v > lim:

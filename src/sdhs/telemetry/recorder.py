@@ -14,11 +14,23 @@ values, built from the row buffer in two calls (the names are in the schema meta
 VM, cold (one flush per 100 ms, 100 rows of 90 columns): a batch of named columns cost 590 us
 median and up to 10 ms of CPU time; the single list column about 130 us (40 us to build,
 90 us to serialise), after a first write at start-up that takes milliseconds.
+
+A unit that knows its number of rows gives ``rows=N``: the recorder then writes, at start-up,
+one batch of N rows of NaN and maps its values into memory (``mmap``, shared with the page
+cache). Each ``append`` is a copy into that map, with no write, flush or allocation in the
+loop, and a kill -9 of the writing process loses nothing: the kernel owns the pages. Column
+0 (a tick or a time) is written last and must be finite, so a row is complete exactly when
+its column 0 is not NaN; :func:`read_stream_file` drops the rows never written. Rows beyond N
+go through the flushed batches above. A clean :meth:`close` rewrites the file with the written
+rows only.
 """
 
 from __future__ import annotations
 
 import json
+import mmap
+import os
+import struct
 import time
 from pathlib import Path
 
@@ -27,25 +39,66 @@ import pyarrow as pa
 import pyarrow.ipc as ipc
 
 
+PREALLOC_KEY = "sdhs.prealloc_rows"
+_MARK_FIRST = 1.2345678901234567e300
+_MARK_LAST = -7.654321098765432e299
+
+
 class StreamRecorder:
     """Append rows of a fixed schema; a batch is written and flushed every flush_s seconds."""
 
-    def __init__(self, path: Path, columns: list[str], flush_s: float = 0.1, capacity: int = 4096, meta: dict | None = None):
+    def __init__(self, path: Path, columns: list[str], flush_s: float = 0.1, capacity: int = 4096, meta: dict | None = None,
+                 rows: int | None = None):
         self.path = Path(path)
         self.columns = list(columns)
         self.flush_ns = int(flush_s * 1e9)
         md = {f"sdhs.{k}": str(v) for k, v in (meta or {}).items()}
         md["sdhs.columns"] = json.dumps(self.columns)
+        if rows is not None:
+            if int(rows) <= 0:
+                raise ValueError(f"recorder.rows: must be > 0 (got {rows})")
+            md[PREALLOC_KEY] = str(int(rows))
         self.schema = pa.schema([pa.field("rows", pa.list_(pa.float64(), len(self.columns)))], metadata=md)
-        self._file = open(self.path, "wb")
+        self._file = open(self.path, "w+b")
         self._writer = ipc.new_stream(self._file, self.schema)
         self._buf = np.zeros((capacity, len(self.columns)))
         self._n = 0
         self.rows = 0
         self._write(0)  # an empty first batch: pyarrow's first write costs milliseconds, not in the loop
+        self._map = None
+        self._mapped = None  #: (rows, columns) float64 view of the preallocated batch's values
+        self._n_mapped = 0
+        if rows is not None:
+            self._preallocate(int(rows))
         self._next_flush = time.monotonic_ns() + self.flush_ns
 
+    def _preallocate(self, n: int) -> None:
+        ncol = len(self.columns)
+        fill = np.full((n, ncol), np.nan)
+        fill[0, 0], fill[-1, -1] = _MARK_FIRST, _MARK_LAST  # find the values in the file by these
+        flat = pa.array(fill.reshape(-1))
+        self._writer.write_batch(pa.record_batch([pa.FixedSizeListArray.from_arrays(flat, ncol)], schema=self.schema))
+        self._file.flush()
+        size = os.fstat(self._file.fileno()).st_size
+        self._map = mmap.mmap(self._file.fileno(), size, flags=mmap.MAP_SHARED | getattr(mmap, "MAP_POPULATE", 0),
+                              prot=mmap.PROT_READ | mmap.PROT_WRITE)
+        nbytes = 8 * n * ncol
+        off = self._map.rfind(struct.pack("<d", _MARK_FIRST), 0, size - nbytes + 8)
+        if off < 0 or struct.unpack_from("<d", self._map, off + nbytes - 8)[0] != _MARK_LAST:
+            raise RuntimeError(f"{self.path}: preallocated batch not found in the file")  # pyarrow changed its layout
+        self._mapped = np.ndarray((n, ncol), dtype="<f8", buffer=self._map, offset=off)
+        self._mapped[0, 0] = np.nan
+        self._mapped[-1, -1] = np.nan
+
     def append(self, values) -> None:
+        i = self._n_mapped
+        if self._mapped is not None and i < self._mapped.shape[0]:
+            r = self._mapped[i]
+            r[1:] = values[1:]
+            r[0] = values[0]  # last: the row counts as written from here on
+            self._n_mapped = i + 1
+            self.rows += 1
+            return
         if self._n == self._buf.shape[0]:
             self.flush()
         self._buf[self._n] = values
@@ -72,8 +125,14 @@ class StreamRecorder:
             return
         self.flush()
         self._writer.close()
+        if self._map is not None:
+            self._mapped = None
+            self._map.close()
+            self._map = None
         self._file.close()
         self._writer = None
+        if PREALLOC_KEY.encode() in (self.schema.metadata or {}):
+            _compact(self.path)
 
 
 def read_stream_file(path: Path) -> pa.Table:
@@ -100,8 +159,25 @@ def read_stream_file(path: Path) -> pa.Table:
     names = json.loads(md[b"sdhs.columns"])
     rows = table.column("rows").combine_chunks()
     values = rows.flatten().to_numpy(zero_copy_only=False).reshape(-1, len(names)) if len(rows) else np.zeros((0, len(names)))
-    keep = {k: v for k, v in md.items() if k != b"sdhs.columns"}
+    if PREALLOC_KEY.encode() in md and len(values):
+        values = values[~np.isnan(values[:, 0])]  # rows of the preallocated batch never written
+    keep = {k: v for k, v in md.items() if k not in (b"sdhs.columns", PREALLOC_KEY.encode())}
     return pa.table({n: values[:, i] for i, n in enumerate(names)}).replace_schema_metadata(keep)
+
+
+def _compact(path: Path) -> None:
+    """Rewrite a preallocated recording with its written rows only (one batch), atomically."""
+    table = read_stream_file(path)
+    md = dict(table.schema.metadata or {})
+    names = table.column_names
+    md[b"sdhs.columns"] = json.dumps(names).encode()
+    values = np.column_stack([np.asarray(table.column(n), dtype=float) for n in names]) if names else np.zeros((0, 0))
+    schema = pa.schema([pa.field("rows", pa.list_(pa.float64(), len(names)))], metadata=md)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f, ipc.new_stream(f, schema) as w:
+        w.write_batch(pa.record_batch([pa.FixedSizeListArray.from_arrays(pa.array(values.reshape(-1)), len(names))],
+                                      schema=schema))
+    os.replace(tmp, path)
 
 
 def stream_to_parquet(stream_path: Path, parquet_path: Path) -> int:

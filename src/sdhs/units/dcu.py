@@ -95,7 +95,7 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
     tw = np.zeros(6)
     n_plan = hs.q_plan.shape[0]
     cols = dcu_record_columns()
-    rec = StreamRecorder(record_path, cols, meta={"unit": "dcu"})
+    rec = StreamRecorder(record_path, cols, meta={"unit": "dcu"}, rows=s.n_steps + 2)  # one row per tick
     row = np.zeros(len(cols))
     full = np.zeros(O.NCOL)  # fill_row's whole row; the DCU records its base columns
     i_base = len(DCU_HEAD)

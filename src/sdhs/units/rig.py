@@ -197,7 +197,7 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
     out = bind_udp(host, 0)
     packer = P.FramePacker(SAMPLE_SCHEMA, SOURCE_RIG, NSAMPLE)
     sample = np.zeros(NSAMPLE)
-    rec = StreamRecorder(record_path, cols, meta={"unit": "rig"})
+    rec = StreamRecorder(record_path, cols, meta={"unit": "rig"}, rows=s.n_steps + EXTRA_TICKS)  # one row per tick
     row = np.zeros(len(cols))
     health = UnitHealth(LINKS, [adapter.rx])
     i_health = len(cols) - len(health.columns)

@@ -71,6 +71,7 @@ class LinkReceiver:
         self.tripped = False
         self.latest = None
         self._buf = bytearray(4096)
+        self._view = memoryview(self._buf)  # datagrams are decoded from this buffer, not copied
         self.sock.setblocking(False)
 
     def _one(self, data):
@@ -97,7 +98,7 @@ class LinkReceiver:
                 break
             except OSError:
                 break
-            m = self._one(bytes(memoryview(self._buf)[:n]))
+            m = self._one(self._view[:n])
             if m is not None:
                 got = m
         if got is not None:
@@ -135,7 +136,7 @@ class LinkReceiver:
                 return None
             finally:
                 self.sock.setblocking(False)
-            m = self._one(bytes(memoryview(self._buf)[:n]))
+            m = self._one(self._view[:n])
             if m is not None:
                 self.latest = m
                 if m.seq == seq:

@@ -90,7 +90,7 @@ def run_scu(scenario_path, host: str, port: int, status_port: int, rig_addr, pac
     buf = bytearray(P.COMMAND.size)
     health = UnitHealth(LINKS, [rx, srx])
     i_health = len(SCU_HEAD)
-    rec = StreamRecorder(record_path, cols, meta={"unit": "scu"})
+    rec = StreamRecorder(record_path, cols, meta={"unit": "scu"}, rows=s.n_steps + EXTRA_TICKS)  # one row per tick
     row = np.zeros(len(cols))
     st = {"end": "ticks exhausted", "ticks": 0, "parking": False, "t_park": None, "t_detect": None, "holds": 0,
           "t_last_tick": 0.0, "settled": False}

@@ -70,12 +70,13 @@ def wait_for_monitor_client(url: str, timeout_s: float) -> bool:
 def unit_executive(dt: float, n_ticks: int, lockstep: bool, t0_ns: int, rt_priority: int, health):
     """A unit's executive: ``afap`` in lockstep (the waits are in the step), else realtime with
     tick 0 at the absolute time ``t0_ns`` (the unit's phase) and, for ``rt_priority`` > 0,
-    SCHED_FIFO at that priority (what the OS refuses is reported in its summary); ``health``
+    SCHED_FIFO at that priority and /dev/cpu_dma_latency held at 0 (idle CPUs poll, so a unit
+    wakes with warm caches; what the OS refuses is reported in its summary); ``health``
     (:class:`sdhs.units.health.UnitHealth`) reads its per-tick record."""
     from sdhs.realtime.executive import Executive, ExecutiveConfig
     from sdhs.realtime.os_tuning import OsTuning
 
-    tuning = OsTuning() if lockstep or rt_priority <= 0 else OsTuning(fifo_priority=int(rt_priority))
+    tuning = OsTuning() if lockstep or rt_priority <= 0 else OsTuning(fifo_priority=int(rt_priority), cpu_dma_latency_us=0)
     cfg = ExecutiveConfig(period_ns=int(round(dt * 1e9)), pacing="afap" if lockstep else "realtime",
                           start_at_ns=None if lockstep else t0_ns, freeze_gc=False, os_tuning=tuning)
     ex = Executive(cfg, n_ticks)
