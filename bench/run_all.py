@@ -37,7 +37,15 @@ def main(argv: list[str]) -> int:
         results[name] = r
         text = mod.report(r) if hasattr(mod, "report") else json.dumps(r, indent=2, default=str)
         print(f"## {name}  ({time.perf_counter() - t0:.0f} s)\n{text}\n", flush=True)
-    (HERE / "results.json").write_text(json.dumps(results, indent=2, default=str) + "\n")
+    out = HERE / "results.json"
+    if only and out.exists():  # a subset updates its entries and keeps the others' last results
+        kept = json.loads(out.read_text())
+        for name in list(results):
+            if name not in ("date", "machine", "python"):
+                kept[name] = results[name]
+                kept[f"{name}_date"] = results["date"]
+        results = kept
+    out.write_text(json.dumps(results, indent=2, default=str) + "\n")
     return 0
 
 
