@@ -44,6 +44,12 @@ _MARK_FIRST = 1.2345678901234567e300
 _MARK_LAST = -7.654321098765432e299
 
 
+def _rows_batch(values: np.ndarray, schema: pa.Schema) -> pa.RecordBatch:
+    """The batch of a (rows, columns) float64 array: one fixed-size-list column ``rows``."""
+    flat = pa.array(values.reshape(-1))
+    return pa.record_batch([pa.FixedSizeListArray.from_arrays(flat, values.shape[1])], schema=schema)
+
+
 class StreamRecorder:
     """Append rows of a fixed schema; a batch is written and flushed every flush_s seconds."""
 
@@ -76,8 +82,7 @@ class StreamRecorder:
         ncol = len(self.columns)
         fill = np.full((n, ncol), np.nan)
         fill[0, 0], fill[-1, -1] = _MARK_FIRST, _MARK_LAST  # find the values in the file by these
-        flat = pa.array(fill.reshape(-1))
-        self._writer.write_batch(pa.record_batch([pa.FixedSizeListArray.from_arrays(flat, ncol)], schema=self.schema))
+        self._writer.write_batch(_rows_batch(fill, self.schema))
         self._file.flush()
         size = os.fstat(self._file.fileno()).st_size
         self._map = mmap.mmap(self._file.fileno(), size, flags=mmap.MAP_SHARED | getattr(mmap, "MAP_POPULATE", 0),
@@ -115,9 +120,7 @@ class StreamRecorder:
         self._n = 0
 
     def _write(self, n: int) -> None:
-        flat = pa.array(self._buf[:n].reshape(-1))
-        batch = pa.record_batch([pa.FixedSizeListArray.from_arrays(flat, len(self.columns))], schema=self.schema)
-        self._writer.write_batch(batch)
+        self._writer.write_batch(_rows_batch(self._buf[:n], self.schema))
         self._file.flush()
 
     def close(self) -> None:
@@ -125,20 +128,20 @@ class StreamRecorder:
             return
         self.flush()
         self._writer.close()
-        if self._map is not None:
+        preallocated = self._map is not None
+        if preallocated:
             self._mapped = None
             self._map.close()
             self._map = None
         self._file.close()
         self._writer = None
-        if PREALLOC_KEY.encode() in (self.schema.metadata or {}):
+        if preallocated:
             _compact(self.path)
 
 
-def read_stream_file(path: Path) -> pa.Table:
-    """All complete batches of an Arrow IPC stream file, also one cut short by a crash."""
+def _read(path: Path) -> tuple[pa.Schema, pa.Table]:
+    """The schema and all complete batches of an Arrow IPC stream file, also one cut short by a crash."""
     batches = []
-    schema = None
     with open(path, "rb") as f:
         try:
             reader = ipc.open_stream(f)
@@ -152,31 +155,40 @@ def read_stream_file(path: Path) -> pa.Table:
                 break
             except (pa.ArrowInvalid, OSError, EOFError):
                 break  # torn last batch after a crash
-    table = pa.Table.from_batches(batches, schema=schema)
+    return schema, pa.Table.from_batches(batches, schema=schema)
+
+
+def _written_rows(schema: pa.Schema, table: pa.Table, ncol: int) -> np.ndarray:
+    """A recorder's rows as a (rows, columns) array, without the preallocated ones never written."""
+    rows = table.column("rows").combine_chunks()
+    values = rows.flatten().to_numpy(zero_copy_only=False).reshape(-1, ncol) if len(rows) else np.zeros((0, ncol))
+    if PREALLOC_KEY.encode() in (schema.metadata or {}) and len(values):
+        values = values[~np.isnan(values[:, 0])]
+    return values
+
+
+def read_stream_file(path: Path) -> pa.Table:
+    """All complete batches of an Arrow IPC stream file, also one cut short by a crash; a
+    recorder's file (one list column, names in ``sdhs.columns``) as its named columns."""
+    schema, table = _read(path)
     md = schema.metadata or {}
     if b"sdhs.columns" not in md or schema.names != ["rows"]:
         return table
     names = json.loads(md[b"sdhs.columns"])
-    rows = table.column("rows").combine_chunks()
-    values = rows.flatten().to_numpy(zero_copy_only=False).reshape(-1, len(names)) if len(rows) else np.zeros((0, len(names)))
-    if PREALLOC_KEY.encode() in md and len(values):
-        values = values[~np.isnan(values[:, 0])]  # rows of the preallocated batch never written
+    values = _written_rows(schema, table, len(names))
     keep = {k: v for k, v in md.items() if k not in (b"sdhs.columns", PREALLOC_KEY.encode())}
     return pa.table({n: values[:, i] for i, n in enumerate(names)}).replace_schema_metadata(keep)
 
 
 def _compact(path: Path) -> None:
     """Rewrite a preallocated recording with its written rows only (one batch), atomically."""
-    table = read_stream_file(path)
-    md = dict(table.schema.metadata or {})
-    names = table.column_names
-    md[b"sdhs.columns"] = json.dumps(names).encode()
-    values = np.column_stack([np.asarray(table.column(n), dtype=float) for n in names]) if names else np.zeros((0, 0))
-    schema = pa.schema([pa.field("rows", pa.list_(pa.float64(), len(names)))], metadata=md)
+    schema, table = _read(path)
+    md = {k: v for k, v in (schema.metadata or {}).items() if k != PREALLOC_KEY.encode()}
+    values = _written_rows(schema, table, schema.field("rows").type.list_size)
+    schema = schema.with_metadata(md)
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "wb") as f, ipc.new_stream(f, schema) as w:
-        w.write_batch(pa.record_batch([pa.FixedSizeListArray.from_arrays(pa.array(values.reshape(-1)), len(names))],
-                                      schema=schema))
+        w.write_batch(_rows_batch(values, schema))
     os.replace(tmp, path)
 
 

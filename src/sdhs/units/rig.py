@@ -197,14 +197,14 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
     out = bind_udp(host, 0)
     packer = P.FramePacker(SAMPLE_SCHEMA, SOURCE_RIG, NSAMPLE)
     sample = np.zeros(NSAMPLE)
-    rec = StreamRecorder(record_path, cols, meta={"unit": "rig"}, rows=s.n_steps + EXTRA_TICKS)  # one row per tick
+    n_ticks = s.n_steps + EXTRA_TICKS
+    rec = StreamRecorder(record_path, cols, meta={"unit": "rig"}, rows=n_ticks)  # one row per tick
     row = np.zeros(len(cols))
     health = UnitHealth(LINKS, [adapter.rx])
     i_health = len(cols) - len(health.columns)
     nan_t = min([f["t"] for f in faults if f["kind"] == "nan-sample"], default=math.inf)
     sat_t = min([f["t"] for f in faults if f["kind"] == "saturate"], default=math.inf)
     sat = np.array([v if math.isfinite(v) else 1e6 for v in hs.sensor.sp[SP_SAT : SP_SAT + 6]])
-    n_ticks = s.n_steps + EXTRA_TICKS
     e2e = E2eMonitor(e2e_limit_ns(s), n_ticks, log)
     last_drive = [None]
     st = {"code": 0, "end": "ticks exhausted", "ticks": 0, "parking_from_fault": False, "t_last_tick": 0.0,

@@ -90,11 +90,11 @@ def run_scu(scenario_path, host: str, port: int, status_port: int, rig_addr, pac
     buf = bytearray(P.COMMAND.size)
     health = UnitHealth(LINKS, [rx, srx])
     i_health = len(SCU_HEAD)
-    rec = StreamRecorder(record_path, cols, meta={"unit": "scu"}, rows=s.n_steps + EXTRA_TICKS)  # one row per tick
+    n_ticks = s.n_steps + EXTRA_TICKS
+    rec = StreamRecorder(record_path, cols, meta={"unit": "scu"}, rows=n_ticks)  # one row per tick
     row = np.zeros(len(cols))
     st = {"end": "ticks exhausted", "ticks": 0, "parking": False, "t_park": None, "t_detect": None, "holds": 0,
           "t_last_tick": 0.0, "settled": False}
-    n_ticks = s.n_steps + EXTRA_TICKS
     t_origin = [0]
     have_q = [False]
     warm_scu(s, hs)  # compile (or load) the kernel before 'ready'
