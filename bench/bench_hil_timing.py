@@ -13,6 +13,14 @@ same executive, priority, phases (0, 0.3, 0.6 ms) and CPU-latency setting as the
 step is a fixed few microseconds of Python (``FLOOR_WORK``). Their CPU time per tick at p99.9
 is what this machine charges a 1 kHz Python loop for doing almost nothing (interrupts,
 cache refills after each sleep); the units' figures are compared with it.
+
+A second floor, also measured in the same session, adds to that trivial step exactly the
+socket calls each unit makes per tick on loopback, with datagrams of the units' sizes and
+nothing else: the rig drains its command socket and sends a sample frame and a status, the
+DCU drains its sample socket and sends a location, the SCU drains its location and status
+sockets and sends a command, and each polls its publisher's socket for subscriptions. What
+the kernel charges for these calls (each send runs the receiver's side of the loopback too)
+is part of every unit's CPU time whatever the language of the rest of its tick.
 """
 
 from __future__ import annotations
@@ -43,6 +51,80 @@ ex = Executive(cfg, n)
 sm = ex.run(step)
 print(json.dumps({"cpu_ns": sm["cpu_ns"], "overruns": sm["overruns"], "ticks_skipped": sm["ticks_skipped"]}))
 """
+
+#: per unit: (phase ns, the sockets it drains, [(datagram bytes, destination socket)])
+IO_UNITS = {
+    "rig": (0, ["command"], [(316, "sample"), (136, "status")]),
+    "dcu": (300_000, ["sample"], [(128, "location")]),
+    "scu": (600_000, ["location", "status"], [(128, "command")]),
+}
+IO_FLOOR_CODE = """
+import json, socket, sys
+from sdhs.realtime.executive import Executive, ExecutiveConfig
+from sdhs.realtime.os_tuning import OsTuning
+t0, n, work = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
+spec = json.loads(sys.argv[4])  # {"rx": [fd], "pub": fd, "tx": [[bytes, port]]}
+rx = [socket.socket(fileno=fd) for fd in spec["rx"]]
+pub = socket.socket(fileno=spec["pub"])
+out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+out.setblocking(False)
+for s in rx + [pub]:
+    s.setblocking(False)
+tx = [(bytes(size), ("127.0.0.1", port)) for size, port in spec["tx"]]
+buf = bytearray(4096)
+def step(k):
+    s = 0.0
+    for i in range(work):
+        s += i * 0.5
+    for r in rx:
+        for _ in range(64):
+            try:
+                r.recv_into(buf)
+            except OSError:
+                break
+    for data, addr in tx:
+        try:
+            out.sendto(data, addr)
+        except OSError:
+            pass
+    try:
+        pub.recv_into(buf)
+    except OSError:
+        pass
+cfg = ExecutiveConfig(period_ns=1_000_000, pacing="realtime", start_at_ns=t0, freeze_gc=False,
+                      os_tuning=OsTuning(fifo_priority=80, cpu_dma_latency_us=0))
+ex = Executive(cfg, n)
+sm = ex.run(step)
+print(json.dumps({"cpu_ns": sm["cpu_ns"], "overruns": sm["overruns"], "ticks_skipped": sm["ticks_skipped"]}))
+"""
+
+
+def _io_floor() -> dict:
+    """The trivial step plus each unit's socket calls per tick (see the module doc); per unit."""
+    import socket
+    import time
+
+    socks = {}
+    for name in ("command", "sample", "location", "status", "pub_rig", "pub_dcu", "pub_scu"):
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        s.bind(("127.0.0.1", 0))
+        socks[name] = s
+    t0 = time.monotonic_ns() + 1_500_000_000
+    procs = {}
+    try:
+        for u, (phase, rx, tx) in IO_UNITS.items():
+            fds = [socks[r].fileno() for r in rx] + [socks[f"pub_{u}"].fileno()]
+            spec = {"rx": fds[:-1], "pub": fds[-1], "tx": [[size, socks[d].getsockname()[1]] for size, d in tx]}
+            procs[u] = subprocess.Popen([sys.executable, "-c", IO_FLOOR_CODE, str(t0 + phase), str(FLOOR_TICKS), str(FLOOR_WORK),
+                                         json.dumps(spec)], stdout=subprocess.PIPE, text=True, pass_fds=fds)
+        outs = {u: json.loads(p.communicate(timeout=120)[0]) for u, p in procs.items()}
+    finally:
+        for s in socks.values():
+            s.close()
+    return {u: {"cpu_p50_us": o["cpu_ns"]["p50"] * 1e-3, "cpu_p99_us": o["cpu_ns"]["p99"] * 1e-3,
+                "cpu_p999_us": o["cpu_ns"]["p99_9"] * 1e-3, "overruns": o["overruns"], "ticks_skipped": o["ticks_skipped"]}
+            for u, o in outs.items()}
 
 
 def _one() -> dict:
@@ -84,6 +166,7 @@ def _floor() -> dict:
 
 def run() -> dict:
     floors = [_floor() for _ in range(REPEATS)]
+    io_floors = [_io_floor() for _ in range(REPEATS)]
     runs = [_one() for _ in range(REPEATS)]
     summary = {}
     for u in UNITS:
@@ -105,6 +188,7 @@ def run() -> dict:
     summary["e2e_p50_ms"] = statistics.median(x["p50"] for x in e2e) * 1e-6 if e2e else None
     summary["e2e_p99_ms"] = statistics.median(x["p99"] for x in e2e) * 1e-6 if e2e else None
     summary["floor"] = {k: statistics.median(f[k] for f in floors) for k in floors[0]}
+    summary["io_floor"] = {u: {k: statistics.median(f[u][k] for f in io_floors) for k in io_floors[0][u]} for u in UNITS}
     summary["verdicts"] = [r["verdict"] for r in runs]
     summary["captured"] = [r["captured"] for r in runs]
     return {"summary": summary, "runs": runs}
@@ -122,12 +206,19 @@ def report(r: dict) -> str:
                  f"{f['cpu_p999_us']:.0f} | {f['cpu_p999_us'] / 1e3 * 100:.0f} % | {f['overruns']:g} | | "
                  f"{f['ticks_skipped']:g} | |")
     for u in UNITS:
+        f = s["io_floor"][u]
+        lines.append(f"| floor with the {u}'s socket calls | | | {f['cpu_p50_us']:.0f} | {f['cpu_p99_us']:.0f} | "
+                     f"{f['cpu_p999_us']:.0f} | {f['cpu_p999_us'] / 1e3 * 100:.0f} % | {f['overruns']:g} | | {f['ticks_skipped']:g} | |")
+    for u in UNITS:
         x = s[u]
         lines.append(f"| {u} | {x['compute_p50_us']:.0f} | {x['compute_p999_us']:.0f} | {x['cpu_p50_us']:.0f} | {x['cpu_p99_us']:.0f} | "
                      f"{x['cpu_p999_us']:.0f} | {x['cpu_p999_us'] / x['period_us'] * 100:.0f} % | {x['overruns']:g} | "
                      f"{x['overruns_by_compute']:g} | {x['ticks_skipped']:g} | {x['sched_fifo']} |")
     if s["e2e_p50_ms"] is not None:
         lines.append(f"\nend-to-end delay (sample -> applied command): p50 {s['e2e_p50_ms']:.2f} ms, p99 {s['e2e_p99_ms']:.2f} ms")
+    f = s["floor"]
     lines.append(f"units' CPU p99.9 / floor's: " + ", ".join(f"{u} {s[u]['cpu_p999_us'] / f['cpu_p999_us']:.1f}x" for u in UNITS))
+    lines.append(f"units' CPU p99.9 / their socket floor's: "
+                 + ", ".join(f"{u} {s[u]['cpu_p999_us'] / s['io_floor'][u]['cpu_p999_us']:.1f}x" for u in UNITS))
     lines.append(f"verdicts: {s['verdicts']}; captured: {s['captured']}")
     return "\n".join(lines)

@@ -100,6 +100,21 @@ def test_sequence_tracker_counts_loss_duplicates_late_and_wrap():
     assert tr.as_dict()["rejected"] == {"crc": 1}
 
 
+def test_sequence_tracker_restart_rule():
+    """With restart_seq (an RDT stream begins at 1) an out-of-turn 1 is a restart, not a late
+    datagram or a gap; without it, the same 1 is late; a duplicate 1 stays a duplicate."""
+    got = []
+    tr = SequenceTracker(restart_seq=1)
+    for s in [5, 6, 1, 2, 2, 10, 1]:
+        got.append(tr.accept(s))
+    assert got == [True, True, True, True, False, True, True]
+    assert (tr.restarts, tr.lost, tr.duplicated, tr.late, tr.last) == (2, 7, 1, 0, 1)
+    plain = SequenceTracker()
+    assert [plain.accept(s) for s in [5, 6, 1]] == [True, True, False] and plain.late == 1 and plain.restarts == 0
+    tr.reset()
+    assert tr.accept(1000) and tr.last == 1000 and tr.lost == 7
+
+
 def test_stream_publisher_subscriber_loopback_and_dead_subscriber_does_not_block():
     cols = ["t", "x"]
     pub = Publisher(cols, source=1)

@@ -42,6 +42,29 @@ def _rt(n: int) -> int:
     return n
 
 
+def _watchdog(n: int) -> int:
+    if n < 1:
+        raise BadInput(f"--watchdog: must be >= 1 (got {n})")
+    return n
+
+
+# options the three units share (one definition each, so their --help agrees)
+_SCENARIO_OPT = typer.Option(None, "--scenario", metavar="YAML", help="resolved scenario (as `sdhs hil` writes it)")
+_PACING_OPT = typer.Option("lockstep", "--pacing", help=_PACING)
+_HOST_OPT = typer.Option("127.0.0.1", "--host", help="address to bind")
+_PUBLISH_OPT = typer.Option(0, "--publish-port", help="telemetry publisher port (0: any)")
+_WAIT_GO_OPT = typer.Option(False, "--wait-go", help="print 'ready', then wait for 'go T0_NS' on stdin")
+_RT_OPT = typer.Option(0, "--rt-priority", metavar="N", help="realtime pacing: SCHED_FIFO priority 1..99 and CPU wake-up latency 0 (/dev/cpu_dma_latency) (0: neither; refused -> reported)")
+
+
+def _record_opt(unit: str):
+    return typer.Option(Path(f"{unit}.arrows"), "--record", help=f"crash-safe recording of the {unit}'s rows")
+
+
+def _final_opt(unit: str):
+    return typer.Option(Path(f"{unit}.json"), "--final", help="final report (state, link statistics, faults)")
+
+
 def _scenario_file(path: Optional[Path]) -> Path:
     if path is None:
         raise BadInput("--scenario: a resolved scenario YAML file is required (as `sdhs hil` writes it)")
@@ -53,23 +76,23 @@ def _scenario_file(path: Optional[Path]) -> Path:
 @app.command("rig")
 def rig_cmd(
     hold_wrench: Optional[str] = typer.Option(None, "--hold-wrench", metavar="FX,FY,FZ,TX,TY,TZ", help="serve this constant wrench (N, N m) as an ATI Net F/T box, platform at home"),
-    host: str = typer.Option("127.0.0.1", "--host", help="address to bind"),
+    host: str = _HOST_OPT,
     rdt_port: int = typer.Option(49152, "--rdt-port", help="RDT (UDP) port for --hold-wrench"),
     http_port: int = typer.Option(80, "--http-port", help="HTTP calibration port for --hold-wrench (0: any free port)"),
     counts_per_force: float = typer.Option(1e6, "--counts-per-force", help="RDT counts per N"),
     counts_per_torque: float = typer.Option(1e6, "--counts-per-torque", help="RDT counts per N m"),
     duration: Optional[float] = typer.Option(None, "--duration", metavar="S", help="stop after S seconds (default: until Ctrl-C)"),
-    scenario: Optional[Path] = typer.Option(None, "--scenario", metavar="YAML", help="resolved scenario (HIL mode)"),
-    pacing: str = typer.Option("lockstep", "--pacing", help=_PACING),
+    scenario: Optional[Path] = _SCENARIO_OPT,
+    pacing: str = _PACING_OPT,
     port: int = typer.Option(49170, "--port", help="UDP port for the SCU's commands (HIL mode)"),
     dcu: str = typer.Option("127.0.0.1:49171", "--dcu", metavar="HOST:PORT", help="where the sensor samples go"),
     scu: str = typer.Option("127.0.0.1:49173", "--scu", metavar="HOST:PORT", help="where the platform status goes"),
-    record: Path = typer.Option(Path("rig.arrows"), "--record", help="crash-safe recording of the rig's rows"),
-    final: Path = typer.Option(Path("rig.json"), "--final", help="final report (state, link statistics, faults)"),
-    publish_port: int = typer.Option(0, "--publish-port", help="telemetry publisher port (0: any)"),
+    record: Path = _record_opt("rig"),
+    final: Path = _final_opt("rig"),
+    publish_port: int = _PUBLISH_OPT,
     fault: list[str] = typer.Option([], "--fault", metavar="KIND[=VALUE][@T]", help="fault to inject (nan-sample@T, saturate@T)"),
-    wait_go_: bool = typer.Option(False, "--wait-go", help="print 'ready', then wait for 'go T0_NS' on stdin"),
-    rt_priority: int = typer.Option(0, "--rt-priority", metavar="N", help="realtime pacing: SCHED_FIFO priority 1..99 and CPU wake-up latency 0 (/dev/cpu_dma_latency) (0: neither; refused -> reported)"),
+    wait_go_: bool = _WAIT_GO_OPT,
+    rt_priority: int = _RT_OPT,
 ) -> None:
     """The virtual docking simulator: --hold-wrench serves a constant wrench over RDT; with --scenario it is the HIL rig."""
     if hold_wrench is not None:
@@ -94,51 +117,47 @@ def rig_cmd(
 
 @app.command("scu")
 def scu_cmd(
-    scenario: Optional[Path] = typer.Option(None, "--scenario", metavar="YAML", help="resolved scenario"),
-    pacing: str = typer.Option("lockstep", "--pacing", help=_PACING),
-    host: str = typer.Option("127.0.0.1", "--host", help="address to bind"),
+    scenario: Optional[Path] = _SCENARIO_OPT,
+    pacing: str = _PACING_OPT,
+    host: str = _HOST_OPT,
     port: int = typer.Option(49172, "--port", help="UDP port for the DCU's locations"),
     status_port: int = typer.Option(49173, "--status-port", help="UDP port for the platform's status"),
     rig: str = typer.Option("127.0.0.1:49170", "--rig", metavar="HOST:PORT", help="where the commands go (platform)"),
-    record: Path = typer.Option(Path("scu.arrows"), "--record"),
-    final: Path = typer.Option(Path("scu.json"), "--final"),
-    publish_port: int = typer.Option(0, "--publish-port"),
-    fault: list[str] = typer.Option([], "--fault", metavar="KIND[=VALUE][@T]"),
+    record: Path = _record_opt("scu"),
+    final: Path = _final_opt("scu"),
+    publish_port: int = _PUBLISH_OPT,
+    fault: list[str] = typer.Option([], "--fault", metavar="KIND[=VALUE][@T]", help="accepted (`sdhs hil` passes each unit the whole list); the SCU injects none itself"),
     watchdog: int = typer.Option(20, "--watchdog", help="missing periods that trip the location watchdog"),
-    wait_go_: bool = typer.Option(False, "--wait-go"),
-    rt_priority: int = typer.Option(0, "--rt-priority", metavar="N", help="realtime pacing: SCHED_FIFO priority 1..99 and CPU wake-up latency 0 (/dev/cpu_dma_latency) (0: neither; refused -> reported)"),
+    wait_go_: bool = _WAIT_GO_OPT,
+    rt_priority: int = _RT_OPT,
 ) -> None:
     """The servo control unit: location -> IK -> limiter -> leg commands; parks on faults."""
     from sdhs.units.scu import run_scu
 
-    if watchdog < 1:
-        raise BadInput(f"--watchdog: must be >= 1 (got {watchdog})")
     run_scu(_scenario_file(scenario), host, port, status_port, _addr(rig, "--rig"), _pacing(pacing), record, final,
-            _faults(fault), wait_go_, publish_port, watchdog, _rt(rt_priority))
+            _faults(fault), wait_go_, publish_port, _watchdog(watchdog), _rt(rt_priority))
 
 
 @app.command("dcu")
 def dcu_cmd(
-    scenario: Optional[Path] = typer.Option(None, "--scenario", metavar="YAML", help="resolved scenario"),
-    pacing: str = typer.Option("lockstep", "--pacing", help=_PACING),
-    host: str = typer.Option("127.0.0.1", "--host", help="address to bind"),
+    scenario: Optional[Path] = _SCENARIO_OPT,
+    pacing: str = _PACING_OPT,
+    host: str = _HOST_OPT,
     port: int = typer.Option(49171, "--port", help="UDP port for the rig's sensor samples"),
     scu: str = typer.Option("127.0.0.1:49172", "--scu", metavar="HOST:PORT", help="where the locations go"),
-    record: Path = typer.Option(Path("dcu.arrows"), "--record"),
-    final: Path = typer.Option(Path("dcu.json"), "--final"),
-    publish_port: int = typer.Option(0, "--publish-port"),
+    record: Path = _record_opt("dcu"),
+    final: Path = _final_opt("dcu"),
+    publish_port: int = _PUBLISH_OPT,
     fault: list[str] = typer.Option([], "--fault", metavar="KIND[=VALUE][@T]", help="location-link faults: packet-loss, outage, duplicate, corrupt"),
     watchdog: int = typer.Option(20, "--watchdog", help="missing periods that trip the sensor watchdog"),
-    wait_go_: bool = typer.Option(False, "--wait-go"),
-    rt_priority: int = typer.Option(0, "--rt-priority", metavar="N", help="realtime pacing: SCHED_FIFO priority 1..99 and CPU wake-up latency 0 (/dev/cpu_dma_latency) (0: neither; refused -> reported)"),
+    wait_go_: bool = _WAIT_GO_OPT,
+    rt_priority: int = _RT_OPT,
 ) -> None:
     """The docking control unit: sensor sample -> virtual bodies -> location q."""
     from sdhs.units.dcu import run_dcu
 
-    if watchdog < 1:
-        raise BadInput(f"--watchdog: must be >= 1 (got {watchdog})")
     run_dcu(_scenario_file(scenario), host, port, _addr(scu, "--scu"), _pacing(pacing), record, final, _faults(fault),
-            wait_go_, publish_port, watchdog, _rt(rt_priority))
+            wait_go_, publish_port, _watchdog(watchdog), _rt(rt_priority))
 
 
 @app.command("hil")

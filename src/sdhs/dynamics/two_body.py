@@ -276,25 +276,31 @@ def sensor_to_body_wrench(bp, ws, ext):
         ws[W_M + i] = ws[g + 3 * i] * mb0 + ws[g + 3 * i + 1] * mb1 + ws[g + 3 * i + 2] * mb2
 
 
-@njit(cache=True, _nrt=False)
-def body_to_sensor_wrench(bp, ws, out):
-    """out = (F_S_S, M_S_S): the wrench on B in ws[W_F], ws[W_M] moved to the sensor origin, in S."""
-    g = W_RGB
+@njit(cache=True, inline="always")
+def wrench_to_sensor(bp, R, ro, F0, F1, F2, M0, M1, M2, out, oo):
+    """out[oo:oo+6] = (F_S_S, M_S_S): a wrench on B given in G (F, and M about B's centroid)
+    moved to the sensor origin, in S. ``R[ro:ro+9]``: R_GB, row-major."""
     # in B: F_B = R_BG F_G; M_S_B = M_Bo_B - p_BS_B x F_B; then S: R_SB = R_BS^T
-    fb0 = ws[g + 0] * ws[W_F] + ws[g + 3] * ws[W_F + 1] + ws[g + 6] * ws[W_F + 2]
-    fb1 = ws[g + 1] * ws[W_F] + ws[g + 4] * ws[W_F + 1] + ws[g + 7] * ws[W_F + 2]
-    fb2 = ws[g + 2] * ws[W_F] + ws[g + 5] * ws[W_F + 1] + ws[g + 8] * ws[W_F + 2]
-    mb0 = ws[g + 0] * ws[W_M] + ws[g + 3] * ws[W_M + 1] + ws[g + 6] * ws[W_M + 2]
-    mb1 = ws[g + 1] * ws[W_M] + ws[g + 4] * ws[W_M + 1] + ws[g + 7] * ws[W_M + 2]
-    mb2 = ws[g + 2] * ws[W_M] + ws[g + 5] * ws[W_M + 1] + ws[g + 8] * ws[W_M + 2]
+    fb0 = R[ro + 0] * F0 + R[ro + 3] * F1 + R[ro + 6] * F2
+    fb1 = R[ro + 1] * F0 + R[ro + 4] * F1 + R[ro + 7] * F2
+    fb2 = R[ro + 2] * F0 + R[ro + 5] * F1 + R[ro + 8] * F2
+    mb0 = R[ro + 0] * M0 + R[ro + 3] * M1 + R[ro + 6] * M2
+    mb1 = R[ro + 1] * M0 + R[ro + 4] * M1 + R[ro + 7] * M2
+    mb2 = R[ro + 2] * M0 + R[ro + 5] * M1 + R[ro + 8] * M2
     sx, sy, sz = bp[L.P_BS_B], bp[L.P_BS_B + 1], bp[L.P_BS_B + 2]
     mb0 -= sy * fb2 - sz * fb1
     mb1 -= sz * fb0 - sx * fb2
     mb2 -= sx * fb1 - sy * fb0
     rs = L.R_BS
     for i in range(3):
-        out[i] = bp[rs + i] * fb0 + bp[rs + 3 + i] * fb1 + bp[rs + 6 + i] * fb2
-        out[3 + i] = bp[rs + i] * mb0 + bp[rs + 3 + i] * mb1 + bp[rs + 6 + i] * mb2
+        out[oo + i] = bp[rs + i] * fb0 + bp[rs + 3 + i] * fb1 + bp[rs + 6 + i] * fb2
+        out[oo + 3 + i] = bp[rs + i] * mb0 + bp[rs + 3 + i] * mb1 + bp[rs + 6 + i] * mb2
+
+
+@njit(cache=True, _nrt=False)
+def body_to_sensor_wrench(bp, ws, out):
+    """out = (F_S_S, M_S_S): the wrench on B in ws[W_F], ws[W_M] moved to the sensor origin, in S."""
+    wrench_to_sensor(bp, ws, W_RGB, ws[W_F], ws[W_F + 1], ws[W_F + 2], ws[W_M], ws[W_M + 1], ws[W_M + 2], out, 0)
 
 
 @njit(cache=True, inline="always")

@@ -34,8 +34,8 @@ from sdhs.net.rdt import (
     counts_to_wrench,
     encode_request,
     parse_config_xml,
-    sequence_delta,
 )
+from sdhs.net.sequence import SequenceTracker
 
 MAX_CONFIG_BYTES = 65_536
 MAX_DRAIN = 4096  #: datagrams discarded at most when a stream (re)starts
@@ -89,19 +89,8 @@ class RdtClient:
         self._sock.connect((host, self.rdt_port))  # the kernel then drops datagrams from others
         self._rx = bytearray(RECORD_SIZE * 64)
         self._pending: collections.deque = collections.deque(maxlen=int(max_pending))
-        self._last: int | None = None
-        self._counters = {
-            "datagrams": 0,
-            "received": 0,
-            "lost": 0,
-            "duplicated": 0,
-            "out_of_order": 0,
-            "malformed": 0,
-            "timeouts": 0,
-            "refused": 0,
-            "restarts": 0,
-            "pending_dropped": 0,
-        }
+        self._seq = SequenceTracker(restart_seq=1)  # a box begins each stream at rdt_sequence 1
+        self._counters = {"datagrams": 0, "malformed": 0, "timeouts": 0, "refused": 0, "pending_dropped": 0}
 
     # ---- configuration ----------------------------------------------------------------------
 
@@ -138,7 +127,7 @@ class RdtClient:
         restarts (the first record of the new stream sets the reference).
         """
         self._discard_pending_datagrams()
-        self._last = None
+        self._seq.reset()
         self._send(Command.START_BUFFERED if buffered else Command.START_REALTIME, sample_count)
 
     def stop(self) -> None:
@@ -171,31 +160,6 @@ class RdtClient:
 
     # ---- receiving ----------------------------------------------------------------------------
 
-    def _accept(self, seq: int) -> bool:
-        """Sequence bookkeeping; True if the record is to be delivered."""
-        c = self._counters
-        last = self._last
-        if last is None:
-            self._last = seq
-            return True
-        d = sequence_delta(seq, last)
-        if d == 1:
-            self._last = seq
-            return True
-        if d == 0:
-            c["duplicated"] += 1
-            return False
-        if seq == 1:  # the box restarted the stream (a start request from us or another client)
-            c["restarts"] += 1
-            self._last = seq
-            return True
-        if d < (1 << 31):
-            c["lost"] += d - 1
-            self._last = seq
-            return True
-        c["out_of_order"] += 1
-        return False
-
     def _recv_datagram(self, deadline_ns: int) -> int:
         """Receive one datagram into the buffer before the deadline; its length or -1 on timeout."""
         sock = self._sock
@@ -221,9 +185,8 @@ class RdtClient:
         cal = self.calibration
         for i in range(k):
             v = RECORD.unpack_from(self._rx, i * RECORD_SIZE)
-            if not self._accept(v[0]):
+            if not self._seq.accept(v[0]):
                 continue
-            c["received"] += 1
             counts = v[3:9]
             if len(self._pending) == self._pending.maxlen:
                 c["pending_dropped"] += 1
@@ -287,8 +250,7 @@ class RdtClient:
                 else:
                     for i in range(k):
                         v = RECORD.unpack_from(rx, i * RECORD_SIZE)
-                        if self._accept(v[0]):
-                            c["received"] += 1
+                        if self._seq.accept(v[0]):
                             newest = v[0]
                             out_wrench[0] = v[3] / fs
                             out_wrench[1] = v[4] / fs
@@ -310,8 +272,10 @@ class RdtClient:
     # ---- bookkeeping --------------------------------------------------------------------------
 
     def stats(self) -> dict:
+        tr = self._seq
         out = dict(self._counters)
-        out["last_rdt_sequence"] = self._last
+        out.update(received=tr.accepted, lost=tr.lost, duplicated=tr.duplicated, out_of_order=tr.late, restarts=tr.restarts,
+                   last_rdt_sequence=tr.last)
         return out
 
     def close(self) -> None:

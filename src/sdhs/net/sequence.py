@@ -12,11 +12,17 @@ class SequenceTracker:
     and False for a duplicate or an out-of-order (late) one, which the caller drops. Gaps count
     as lost. ``rejected(reason)`` counts datagrams dropped before their sequence number was read
     (bad length, magic, checksum, value), and ``stale()`` those dropped for their age.
+
+    ``restart_seq``: a sender that restarts its numbering at this value (an ATI Net F/T box
+    begins each stream at 1): an out-of-turn datagram with it is a restart, counted in
+    ``restarts`` and accepted as the new reference, instead of a gap or a late one.
+    ``reset()`` forgets the reference (the next datagram sets it).
     """
 
-    __slots__ = ("received", "accepted", "lost", "duplicated", "late", "stale_count", "rejected_by", "rejected_total", "_last")
+    __slots__ = ("received", "accepted", "lost", "duplicated", "late", "stale_count", "rejected_by", "rejected_total",
+                 "restarts", "restart_seq", "_last")
 
-    def __init__(self):
+    def __init__(self, restart_seq: int | None = None):
         self.received = 0
         self.accepted = 0
         self.lost = 0
@@ -25,7 +31,12 @@ class SequenceTracker:
         self.stale_count = 0
         self.rejected_by: dict[str, int] = {}
         self.rejected_total = 0
+        self.restarts = 0
+        self.restart_seq = restart_seq
         self._last: int | None = None
+
+    def reset(self) -> None:
+        self._last = None
 
     def accept(self, seq: int) -> bool:
         self.received += 1
@@ -37,6 +48,11 @@ class SequenceTracker:
         if d == 0:
             self.duplicated += 1
             return False
+        if d != 1 and seq == self.restart_seq:
+            self.restarts += 1
+            self._last = seq
+            self.accepted += 1
+            return True
         if d >= (1 << 31):
             self.late += 1
             return False

@@ -8,7 +8,9 @@ delay the publishing loop. The publisher repeats its schema every second and on 
 subscription, so a late subscriber learns the column names.
 
 Nothing flows from subscribers into the loop except the lease requests, which the publisher
-reads without blocking, a bounded number per call.
+reads without blocking, a bounded number per poll, and polls for at most every 10 ms of its
+clock (a 1 kHz unit does not pay a receive call on every tick; a new subscriber gets its
+first frame at most 10 ms later).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ LEASE_NS = 3_000_000_000
 SCHEMA_EVERY_NS = 1_000_000_000
 MAX_SUBSCRIBERS = 16
 MAX_LEASES_PER_POLL = 8
+LEASE_POLL_NS = 10_000_000  #: the publisher reads lease requests at most this often
 
 
 class Publisher:
@@ -53,6 +56,7 @@ class Publisher:
         self.sent = 0
         self.dropped = 0
         self._next_schema_ns = 0
+        self._next_poll_ns = 0
         self._rx = bytearray(64)
 
     def _poll_leases(self, now: int) -> None:
@@ -87,7 +91,9 @@ class Publisher:
     def publish(self, values, t_origin_ns: int = 0) -> None:
         """Send one row (len(columns) floats) to every subscriber."""
         now = self.clock()
-        self._poll_leases(now)
+        if now >= self._next_poll_ns:
+            self._next_poll_ns = now + LEASE_POLL_NS
+            self._poll_leases(now)
         self.seq += 1
         if not self.subscribers:
             return

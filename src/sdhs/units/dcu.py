@@ -26,7 +26,7 @@ STALE_NS = 50_000_000
 PHASE_NS = 300_000  #: realtime: the DCU's ticks are released this long after the rig's
 
 
-DCU_HEAD = ["k", "E_loop", "dcu_active", "frozen", "dcu_state"]
+DCU_HEAD = ["k", "E_loop", "dcu_active", "dcu_state"]  #: dcu_state: STATE_TRACKING or STATE_FROZEN
 LINKS = ("sample",)  #: the links the DCU receives (health columns, sdhs.units.health)
 
 
@@ -73,7 +73,7 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
     from sdhs.units.health import UnitHealth
     from sdhs.units.rig import SM_P, SM_R, SM_REL, SM_W, _timing, decode_sample
     from sdhs.units.safety import FaultLog, LinkReceiver, SendFaults
-    from sdhs.units.supervisor import bind_udp, sleep_until_ns, unit_executive, unit_system, wait_go, write_json
+    from sdhs.units.supervisor import bind_udp, sleep_until_ns, run_unit, unit_executive, unit_system, wait_go, write_json
 
     s, hs = unit_system(scenario_path)
     plat = hs.platform
@@ -146,8 +146,7 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
                        w.xi, w.out, full)
             row[i_base:i_health] = full[: O.NBASE]
             row[0], row[1], row[2] = k - 1, st["e_loop"], 1.0 if st["active"] else 0.0
-            row[3] = 1.0 if st["frozen"] else 0.0
-            row[4] = STATE_FROZEN if st["frozen"] else STATE_TRACKING
+            row[3] = STATE_FROZEN if st["frozen"] else STATE_TRACKING
             rec.append(row)
             pub.publish(row, t_origin[0])
 
@@ -234,11 +233,7 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
         st["t_last_tick"] = t
 
     ex = unit_executive(dt, s.n_steps + 1, lockstep, t0, rt_priority, health)
-    try:
-        summary = ex.run(step)
-    finally:
-        rec.close()
-        pub.close()
+    summary = run_unit(ex, step, rec, pub)
     write_json(final_path, {"unit": "dcu", "end": st, "executive": _timing(summary), "dst": dst.tolist(),
                             "links": {"sample": rx.stats(), "location_injected": inject.stats()}, "faults": log.faults})
     return 0

@@ -29,7 +29,7 @@ from numba import njit
 from sdhs.dynamics import layout as L
 from sdhs.dynamics.dcu import dcu_step
 from sdhs.dynamics.outputs import location_q
-from sdhs.dynamics.two_body import W_PGB, W_RGB, W_VGB, W_WGB, relative_kinematics
+from sdhs.dynamics.two_body import W_PGB, W_RGB, W_VGB, W_WGB, relative_kinematics, wrench_to_sensor
 from sdhs.math.rotations import R_to_cardan_yzx, R_to_quat, cardan_yzx_to_R, quat_mul
 from sdhs.mechanism.kernel import NAUX, mech_eval, mech_update
 from sdhs.platform.kinematics import fk_solve, leg_jacobian, solve6
@@ -367,22 +367,8 @@ def rig_tick(hp, bp, geo, sp, fko, servo_state, rig, rig_p, rig_R, legs_cmd, rat
     rig[RIG_STORED] = _mech_wrench(mtype, mp, md, aux, rel, rig_R, mws, wG, k1)
     code = mech_update(mtype, mp, md, aux, rel[0:3], rig_R, rel[3:6], rel[6:9], mws, t_next)
     rig[RIG_END] = code
-    # true wrench at the sensor, in S: F_S = R_SB R_BG F; M_S = R_SB R_BG (M_Bo - p_BS x F)
-    F0, F1, F2 = wG[0], wG[1], wG[2]
-    fb0 = rig_R[0, 0] * F0 + rig_R[1, 0] * F1 + rig_R[2, 0] * F2
-    fb1 = rig_R[0, 1] * F0 + rig_R[1, 1] * F1 + rig_R[2, 1] * F2
-    fb2 = rig_R[0, 2] * F0 + rig_R[1, 2] * F1 + rig_R[2, 2] * F2
-    mb0 = rig_R[0, 0] * wG[3] + rig_R[1, 0] * wG[4] + rig_R[2, 0] * wG[5]
-    mb1 = rig_R[0, 1] * wG[3] + rig_R[1, 1] * wG[4] + rig_R[2, 1] * wG[5]
-    mb2 = rig_R[0, 2] * wG[3] + rig_R[1, 2] * wG[4] + rig_R[2, 2] * wG[5]
-    sx, sy, sz = bp[L.P_BS_B], bp[L.P_BS_B + 1], bp[L.P_BS_B + 2]
-    mb0 -= sy * fb2 - sz * fb1
-    mb1 -= sz * fb0 - sx * fb2
-    mb2 -= sx * fb1 - sy * fb0
+    # true wrench at the sensor, in S
+    wrench_to_sensor(bp, rig_R.ravel(), 0, wG[0], wG[1], wG[2], wG[3], wG[4], wG[5], rig, RIG_W_S)
     wS = rig[RIG_W_S : RIG_W_S + 6]
-    rs = L.R_BS
-    for i in range(3):
-        wS[i] = bp[rs + i] * fb0 + bp[rs + 3 + i] * fb1 + bp[rs + 6 + i] * fb2
-        wS[3 + i] = bp[rs + i] * mb0 + bp[rs + 3 + i] * mb1 + bp[rs + 6 + i] * mb2
     rig[RIG_SENSOR] = sensor_step(ssp, sss, rng, wS, out_w_meas)
     return code

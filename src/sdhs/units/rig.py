@@ -162,7 +162,7 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
     from sdhs.units.health import UnitHealth
     from sdhs.units.platform_adapter import PlatformAdapter
     from sdhs.units.safety import FaultLog, PlatformStateMachine
-    from sdhs.units.supervisor import EXTRA_TICKS, bind_udp, sleep_until_ns, unit_executive, unit_system, wait_go, write_json
+    from sdhs.units.supervisor import EXTRA_TICKS, bind_udp, sleep_until_ns, run_unit, unit_executive, unit_system, wait_go, write_json
 
     s, hs = unit_system(scenario_path)
     plat = hs.platform
@@ -307,11 +307,7 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
             ex.request_stop()
 
     ex = unit_executive(dt, n_ticks, lockstep, t0, rt_priority, health)
-    try:
-        summary = ex.run(step)
-    finally:
-        rec.close()
-        pub.close()
+    summary = run_unit(ex, step, rec, pub)
     write_json(final_path, {
         "unit": "rig", "md": md.tolist(), "aux": aux.tolist(), "end": st, "executive": _timing(summary),
         "links": {"command": adapter.rx.stats(), "status_sent": adapter.status_sent},

@@ -56,7 +56,7 @@ def run_scu(scenario_path, host: str, port: int, status_port: int, rig_addr, pac
     from sdhs.units.health import UnitHealth
     from sdhs.units.rig import _timing
     from sdhs.units.safety import FaultLog, LinkReceiver
-    from sdhs.units.supervisor import EXTRA_TICKS, bind_udp, sleep_until_ns, unit_executive, unit_system, wait_go, write_json
+    from sdhs.units.supervisor import EXTRA_TICKS, bind_udp, sleep_until_ns, run_unit, unit_executive, unit_system, wait_go, write_json
 
     s, hs = unit_system(scenario_path)
     plat = hs.platform
@@ -178,11 +178,7 @@ def run_scu(scenario_path, host: str, port: int, status_port: int, rig_addr, pac
             ex.request_stop()
 
     ex = unit_executive(dt, n_ticks, lockstep, t0, rt_priority, health)
-    try:
-        summary = ex.run(step)
-    finally:
-        rec.close()
-        pub.close()
+    summary = run_unit(ex, step, rec, pub)
     write_json(final_path, {"unit": "scu", "end": st, "executive": _timing(summary),
                             "links": {"location": rx.stats(), "status": srx.stats()}, "faults": log.faults})
     return 0

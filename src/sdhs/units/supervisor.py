@@ -84,6 +84,16 @@ def unit_executive(dt: float, n_ticks: int, lockstep: bool, t0_ns: int, rt_prior
     return ex
 
 
+def run_unit(ex, step, *resources) -> dict:
+    """Run a unit's executive with its step; close its resources (recorder, publisher) however
+    the run ends, so the recording stays readable."""
+    try:
+        return ex.run(step)
+    finally:
+        for r in resources:
+            r.close()
+
+
 def parse_address(text: str, field_name: str) -> tuple[str, int]:
     """'HOST:PORT' -> (host, port); ValueError naming the option."""
     host, sep, port = str(text).rpartition(":")
