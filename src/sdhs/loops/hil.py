@@ -24,7 +24,7 @@ from numba import njit
 
 from sdhs.dynamics import layout as L
 from sdhs.dynamics import outputs as O
-from sdhs.dynamics.two_body import EXTERNAL, W_F, W_VGB, W_WGB, all_finite, sensor_to_body_wrench
+from sdhs.dynamics.two_body import EXTERNAL, all_finite
 from sdhs.math.rotations import R_to_cardan_yzx
 from sdhs.mechanism.kernel import NAUX, NDISS, NTEL, NXM, mech_telemetry
 from sdhs.platform.limits import NREP
@@ -121,12 +121,7 @@ def hil_simulate(model, integ, bp, hp, mtype, mp, md, aux, x, dst, q_plan, tw_pl
             # energy observer (measurable signals only): the wrench the DCU applied, times the
             # difference of the virtual and the actual relative twist of B (ws holds the DCU's
             # kinematics at t_{k+1} after dcu_tick; rws the rig's)
-            sensor_to_body_wrench(bp, ws, w_corr)
-            rel = rws[U.RWS_REL : U.RWS_REL + 12]
-            dp = 0.0
-            for i in range(3):
-                dp += ws[W_F + i] * (ws[W_VGB + i] - rel[3 + i]) + ws[W_F + 3 + i] * (ws[W_WGB + i] - rel[6 + i])
-            e_loop_acc[0] += dp * dt
+            e_loop_acc[0] += U.loop_power(bp, ws, w_corr, rws[U.RWS_REL : U.RWS_REL + 12]) * dt
         kk = k + 1
         if kk % rec_every == 0 or code != 0:
             r = kk // rec_every if kk % rec_every == 0 else kk // rec_every + 1

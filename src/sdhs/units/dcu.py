@@ -10,7 +10,6 @@ dynamics' columns, the energy observer ``E_loop``, ``dcu_active``).
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
@@ -43,8 +42,10 @@ def warm_dcu(s, hs) -> None:
     """Call the DCU's kernels once on scratch arrays (numba compiles or loads them)."""
     from sdhs.dynamics import layout as L
     from sdhs.dynamics import outputs as O
-    from sdhs.dynamics.two_body import EXTERNAL, all_finite, sensor_to_body_wrench
+    from sdhs.dynamics.two_body import EXTERNAL, all_finite
+    from sdhs.net import wire
     from sdhs.units import kernels as U
+    from sdhs.units.rig import NSAMPLE, SAMPLE_SCHEMA, SOURCE_RIG
 
     wc = O.Workspace()
     xc = np.zeros(L.NX)
@@ -53,7 +54,11 @@ def warm_dcu(s, hs) -> None:
     U.dcu_tick(s.model, s.integ, s.bp, hs.hp, np.zeros(U.NDST), xc, np.zeros(6), wcorr, hs.q_plan[0], hs.tw_plan[0],
                np.array(hs.platform.home_p_GP_G, dtype=float), np.array(hs.platform.home_R_GP, dtype=float), 0.0,
                wc.kbuf, wc.xt, wc.ws, wc.wm, wc.mws, np.zeros(6), np.zeros(6))
-    sensor_to_body_wrench(s.bp, wc.ws, wcorr)
+    U.loop_power(s.bp, wc.ws, wcorr, np.zeros(12))
+    b = np.zeros(P.frame_size(NSAMPLE), dtype=np.uint8)
+    n = wire.pack_frame(b, 0, 0, 0, SAMPLE_SCHEMA, SOURCE_RIG, np.zeros(NSAMPLE))
+    wire.decode_frame(b, n, SAMPLE_SCHEMA, SOURCE_RIG, np.zeros(wire.NHDR, dtype=np.int64), np.zeros(NSAMPLE))
+    wire.pack_location(b, 0, 0, 0, 0, 0, np.zeros(6), np.zeros(6))
     O.fill_row(s.model, s.bp, EXTERNAL, s.mech.mp, s.mech.md0.copy(), xc, wcorr, 0.0, wc.kbuf, wc.xt, wc.ws, wc.wm, wc.mws,
                wc.xi, wc.out, np.zeros(O.NCOL))
     all_finite(xc)
@@ -64,15 +69,16 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
             rt_priority: int = 0) -> int:
     from sdhs.dynamics import layout as L
     from sdhs.dynamics import outputs as O
-    from sdhs.dynamics.two_body import EXTERNAL, W_F, W_VGB, W_WGB, all_finite, sensor_to_body_wrench
+    from sdhs.dynamics.two_body import EXTERNAL, all_finite
     from sdhs.loops.hil import END_NO_CONTACT
     from sdhs.sensor.ft_sensor import SAT_ANY
     from sdhs.telemetry.recorder import StreamRecorder
     from sdhs.telemetry.stream import Publisher
     from sdhs.units import kernels as U
     from sdhs.units.health import UnitHealth
-    from sdhs.units.rig import SM_P, SM_R, SM_REL, SM_W, _timing, decode_sample
-    from sdhs.units.safety import FaultLog, LinkReceiver, SendFaults
+    from sdhs.net import wire
+    from sdhs.units.rig import NSAMPLE, SAMPLE_SCHEMA, SM_P, SM_R, SM_REL, SM_W, SOURCE_RIG, _timing
+    from sdhs.units.safety import ArrayDecoder, FaultLog, LinkReceiver, SendFaults, sample_message
     from sdhs.units.supervisor import bind_udp, sleep_until_ns, run_unit, unit_executive, unit_system, wait_go, write_json
 
     s, hs = unit_system(scenario_path)
@@ -86,11 +92,17 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
     dst = np.zeros(U.NDST)
     w = O.Workspace()
     U.dcu_start(s.bp, hs.hp, x, hs.q_plan[0], hs.tw_plan[0], s.bp[L.M_A], s.bp[L.M_B], w.wm, w.ws)
-    w_meas = np.zeros(6)
+    # the newest accepted sample, decoded in place: the wrench, the plate pose and the relative
+    # state the kernels read are views of it (before the first sample: no wrench, plate at home)
+    sample_in = ArrayDecoder(wire.decode_frame, sample_message(NSAMPLE), (SAMPLE_SCHEMA, SOURCE_RIG))
+    v = sample_in.message.values
+    w_meas = v[SM_W : SM_W + 6]
+    rig_p = v[SM_P : SM_P + 3]
+    rig_R = v[SM_R : SM_R + 9].reshape(3, 3)
+    rel = v[SM_REL : SM_REL + 12]
+    rig_p[:] = plat.home_p_GP_G
+    rig_R[:] = plat.home_R_GP
     w_corr = np.zeros(6)
-    rig_p = np.array(plat.home_p_GP_G, dtype=float)
-    rig_R = np.array(plat.home_R_GP, dtype=float)
-    rel = np.zeros(12)
     q = np.array(hs.q_plan[0], dtype=float)
     tw = np.zeros(6)
     n_plan = hs.q_plan.shape[0]
@@ -103,9 +115,10 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
     pub = Publisher(cols, source=SOURCE_DCU, host=host, port=publish_port or 0)
     log = FaultLog("dcu", pub)
     sock = bind_udp(host, port)
-    rx = LinkReceiver("sample", sock, decode_sample, stale_ns=None if lockstep else STALE_NS, watchdog_periods=watchdog_periods)
+    rx = LinkReceiver("sample", sock, sample_in, stale_ns=None if lockstep else STALE_NS, watchdog_periods=watchdog_periods)
     health = UnitHealth(LINKS, [rx])
     buf = bytearray(P.LOCATION.size)
+    buf_u8 = np.frombuffer(buf, dtype=np.uint8)
     inject = SendFaults([f for f in faults if f["kind"] in ("packet-loss", "outage", "duplicate", "reorder", "corrupt")])
     st = {"code": 0, "end": "completed", "steps": 0, "e_loop": 0.0, "active": False, "frozen": False,
           "t_freeze": None, "sent": 0, "t_last_tick": 0.0, "caught_up": 0}
@@ -117,7 +130,7 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
 
     def send(k, t, state, flags):
         now = time.monotonic_ns()
-        n = P.pack_location(buf, k, now, t_origin[0], state, flags, q, tw)
+        n = wire.pack_location(buf_u8, k, now, t_origin[0], state, flags, q, tw)
         copies = 3 if flags & FLAG_DONE else inject.copies(t, buf, n)
         for _ in range(copies):
             try:
@@ -183,20 +196,11 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
                     st["frozen"] = True
                     st["t_freeze"] = t
                     log.add(t, f"sensor link: no valid sample for {rx.watchdog_periods} periods; bodies frozen")
-            if m is not None:
+            if m is not None:  # its values are in w_meas, rig_p, rig_R, rel already
                 got = True
-                v = m.values
                 code = int(v[1])
-                for i in range(6):
-                    w_meas[i] = v[SM_W + i]
-                for i in range(3):
-                    rig_p[i] = v[SM_P + i]
-                    for j in range(3):
-                        rig_R[i, j] = v[SM_R + 3 * i + j]
-                for i in range(12):
-                    rel[i] = v[SM_REL + i]
                 t_origin[0] = m.t_origin_ns
-                bad = not all(math.isfinite(a) for a in v[SM_W : SM_W + 6])
+                bad = not all_finite(w_meas)
                 sat = (int(v[2]) & SAT_ANY) != 0
                 if (bad or sat) and not st["frozen"]:
                     st["frozen"] = True
@@ -204,11 +208,7 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
                     log.add(t, "sensor: NaN sample; bodies frozen" if bad else "sensor: saturated sample; bodies frozen")
             # the energy observer and the row of tick k-1 (the in-process loop's order)
             if got and st["active"] and not st["frozen"]:
-                sensor_to_body_wrench(s.bp, w.ws, w_corr)
-                dp = 0.0
-                for i in range(3):
-                    dp += w.ws[W_F + i] * (w.ws[W_VGB + i] - rel[3 + i]) + w.ws[W_F + 3 + i] * (w.ws[W_WGB + i] - rel[6 + i])
-                st["e_loop"] += dp * dt
+                st["e_loop"] += U.loop_power(s.bp, w.ws, w_corr, rel) * dt
             record(k, code)
             if code != 0:
                 finish(k, t, code, f"rig end code {code}")

@@ -29,7 +29,7 @@ from numba import njit
 from sdhs.dynamics import layout as L
 from sdhs.dynamics.dcu import dcu_step
 from sdhs.dynamics.outputs import location_q
-from sdhs.dynamics.two_body import W_PGB, W_RGB, W_VGB, W_WGB, relative_kinematics, wrench_to_sensor
+from sdhs.dynamics.two_body import W_F, W_PGB, W_RGB, W_VGB, W_WGB, relative_kinematics, sensor_to_body_wrench, wrench_to_sensor
 from sdhs.math.rotations import R_to_cardan_yzx, R_to_quat, cardan_yzx_to_R, quat_mul
 from sdhs.mechanism.kernel import NAUX, mech_eval, mech_update
 from sdhs.platform.kinematics import fk_solve, leg_jacobian, solve6
@@ -372,3 +372,16 @@ def rig_tick(hp, bp, geo, sp, fko, servo_state, rig, rig_p, rig_R, legs_cmd, rat
     wS = rig[RIG_W_S : RIG_W_S + 6]
     rig[RIG_SENSOR] = sensor_step(ssp, sss, rng, wS, out_w_meas)
     return code
+
+
+@njit(cache=True, _nrt=False)
+def loop_power(bp, ws, w_corr, rel):
+    """The power the wrench the DCU applied (``w_corr``, at the sensor in S) delivers through the
+    loop's error: moved to B (into ``ws``), times the virtual minus the actual relative twist of
+    B (``ws``: the DCU's kinematics at t_{k+1}; ``rel``: the rig's relative state). The energy
+    observer ``E_loop`` integrates it (docs/hil.md)."""
+    sensor_to_body_wrench(bp, ws, w_corr)
+    dp = 0.0
+    for i in range(3):
+        dp += ws[W_F + i] * (ws[W_VGB + i] - rel[3 + i]) + ws[W_F + 3 + i] * (ws[W_WGB + i] - rel[6 + i])
+    return dp

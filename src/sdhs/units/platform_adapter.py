@@ -9,7 +9,10 @@ rates) -> (command to apply or None, done)``, ``send_status(...)``.
 
 from __future__ import annotations
 
+import numpy as np
+
 from sdhs.net import packets as P
+from sdhs.net.wire import pack_status
 from sdhs.units.safety import WATCHDOG_PERIODS, LinkReceiver
 
 STALE_NS = 50_000_000  #: a command older than this is dropped (realtime)
@@ -29,6 +32,7 @@ class PlatformAdapter:
         self.end_reason = ""
         self.status_sent = 0
         self._buf = bytearray(P.STATUS.size)
+        self._buf_u8 = np.frombuffer(self._buf, dtype=np.uint8)
         self._seq = 0
 
     def receive(self, k: int, t: float, legs_act, rates_act):
@@ -58,7 +62,8 @@ class PlatformAdapter:
     def send_status(self, k: int, now_ns: int, legs, rates) -> None:
         echo = self.last.seq if self.last is not None else 0
         self._seq += 1
-        P.pack_status(self._buf, self._seq, now_ns, now_ns, echo, self.sm.state, self.sm.fault_bits, legs, rates)
+        pack_status(self._buf_u8, self._seq, now_ns, now_ns, echo, self.sm.state, self.sm.fault_bits,
+                    np.asarray(legs, dtype=np.float64), np.asarray(rates, dtype=np.float64))
         try:
             self.sock.sendto(self._buf, self.scu_addr)
             self.status_sent += 1

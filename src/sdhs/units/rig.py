@@ -130,6 +130,7 @@ def warm_rig(s, hs) -> None:
     from sdhs.dynamics.outputs import Workspace
     from sdhs.loops.hil import new_rig_state
     from sdhs.mechanism.kernel import NTEL, mech_telemetry
+    from sdhs.net import wire
     from sdhs.platform.leg_commands import location_to_leg_commands
     from sdhs.platform.limits import NREP
     from sdhs.units import kernels as U
@@ -143,6 +144,8 @@ def warm_rig(s, hs) -> None:
                s.mech.mtype, s.mech.mp, md, aux, wsp.mws, rws, hs.sensor.sp, st.sss, st.rng, s.dt, st.w_meas)
     rel = rws[U.RWS_REL : U.RWS_REL + 12]
     mech_telemetry(s.mech.mtype, s.mech.mp, md, aux, rel[0:3], rR, rel[3:6], rel[6:9], wsp.mws, np.zeros(NTEL))
+    wire.pack_status(np.zeros(P.STATUS.size, dtype=np.uint8), 0, 0, 0, 0, 0, 0, rig[U.RIG_LEGS : U.RIG_LEGS + 6],
+                     rig[U.RIG_LEGDOT : U.RIG_LEGDOT + 6])
     q = np.zeros(6)
     q[:3] = plat.home_p_GP_G
     location_to_leg_commands(plat.geo, plat.lim, q, plat.new_limiter_state(), np.zeros(160), legs, np.zeros(NREP))

@@ -18,6 +18,8 @@ from __future__ import annotations
 import socket
 import time
 
+import numpy as np
+
 from sdhs.net import packets as P
 from sdhs.net.sequence import SequenceTracker
 
@@ -49,12 +51,73 @@ class FaultLog:
             self.publisher.event({"kind": kind, "t": float(t), "reason": f"{self.source}: {reason}"}, severity=severity)
 
 
+class ArrayMessage:
+    """The newest accepted datagram of a link read by an :class:`ArrayDecoder`: one object per
+    link, updated in place. ``values`` is a float64 array copied into on each acceptance, so
+    views of it (``q``, ``legs``, ... in the subclasses) stay valid and always hold the newest
+    values; a consumer tells a new datagram by its ``seq``."""
+
+    __slots__ = ("seq", "t_send_ns", "t_origin_ns", "values")
+    nvals = 0
+
+    def __init__(self):
+        self.seq = self.t_send_ns = self.t_origin_ns = 0
+        self.values = np.zeros(self.nvals)
+
+    def load(self, hdr: list) -> None:
+        self.seq, self.t_send_ns, self.t_origin_ns = hdr[0], hdr[1], hdr[2]
+
+
+class LocationMessage(ArrayMessage):
+    """A location (sdhs.net.wire.decode_location): ``q`` and ``qdot`` are views of ``values``."""
+
+    __slots__ = ("dcu_state", "flags", "q", "qdot")
+    nvals = 12
+
+    def __init__(self):
+        super().__init__()
+        self.dcu_state = self.flags = 0
+        self.q, self.qdot = self.values[0:6], self.values[6:12]
+
+    def load(self, hdr: list) -> None:
+        self.seq, self.t_send_ns, self.t_origin_ns, self.dcu_state, self.flags, _ = hdr
+
+
+def sample_message(nvals: int):
+    """The message class of a telemetry frame of ``nvals`` values (sdhs.net.wire.decode_frame)."""
+    return type("FrameMessage", (ArrayMessage,), {"__slots__": (), "nvals": int(nvals)})
+
+
+class ArrayDecoder:
+    """A compiled decoder for :class:`LinkReceiver`: ``kernel(buf, n, *args, hdr, scratch)``
+    returns an index of :data:`sdhs.net.wire.REASONS` (0: valid) and writes the header and the
+    values (sdhs.net.wire); on acceptance the receiver copies them into ``message``
+    (an :class:`ArrayMessage` subclass), which its poll returns."""
+
+    def __init__(self, kernel, message_class, args: tuple = ()):
+        from sdhs.net.wire import NHDR, REASONS
+
+        self.kernel = kernel
+        self.args = tuple(args)
+        self.message = message_class()
+        self.hdr = np.zeros(NHDR, dtype=np.int64)
+        self.scratch = np.zeros(self.message.values.size)
+        self.reasons = REASONS
+
+    def accept(self) -> ArrayMessage:
+        m = self.message
+        m.load(self.hdr.tolist())
+        m.values[:] = self.scratch
+        return m
+
+
 class LinkReceiver:
     """One link's receiving side: decode, reject and count, keep the newest valid datagram.
 
-    ``decode(data) -> message`` raises :class:`sdhs.net.packets.PacketError`; messages have
-    ``seq`` and ``t_send_ns``. ``stale_ns``: datagrams older than this are dropped (None: no
-    age check, as in lockstep).
+    ``decode`` is either ``decode(data) -> message``, raising
+    :class:`sdhs.net.packets.PacketError` (messages have ``seq`` and ``t_send_ns``), or an
+    :class:`ArrayDecoder` (compiled, for the units' ticks: one message object updated in place).
+    ``stale_ns``: datagrams older than this are dropped (None: no age check, as in lockstep).
     """
 
     def __init__(self, name: str, sock: socket.socket, decode, stale_ns: int | None = None,
@@ -72,21 +135,33 @@ class LinkReceiver:
         self.latest = None
         self._buf = bytearray(4096)
         self._view = memoryview(self._buf)  # datagrams are decoded from this buffer, not copied
+        self._u8 = np.frombuffer(self._buf, dtype=np.uint8)
+        self._array = decode if isinstance(decode, ArrayDecoder) else None
         self.sock.setblocking(False)
 
-    def _one(self, data):
-        try:
-            m = self.decode(data)
-        except P.PacketError as e:
-            self.tracker.rejected(e.reason)
-            return None
-        if self.stale_ns is not None and self.clock() - m.t_send_ns > self.stale_ns:
+    def _one(self, n: int):
+        """Decode, check and count the datagram of n bytes in the buffer; the message or None."""
+        dec = self._array
+        if dec is None:
+            try:
+                m = self.decode(self._view[:n])
+            except P.PacketError as e:
+                self.tracker.rejected(e.reason)
+                return None
+            seq, t_send = m.seq, m.t_send_ns
+        else:
+            r = dec.kernel(self._u8, n, *dec.args, dec.hdr, dec.scratch)
+            if r:
+                self.tracker.rejected(dec.reasons[r])
+                return None
+            seq, t_send = int(dec.hdr[0]), int(dec.hdr[1])
+        if self.stale_ns is not None and self.clock() - t_send > self.stale_ns:
             self.tracker.received += 1
             self.tracker.stale()
             return None
-        if not self.tracker.accept(m.seq):
+        if not self.tracker.accept(seq):
             return None
-        return m
+        return m if dec is None else dec.accept()
 
     def poll(self, max_packets: int = 64):
         """Drain up to max_packets without blocking; the newest valid message, or None. Updates the watchdog."""
@@ -98,7 +173,7 @@ class LinkReceiver:
                 break
             except OSError:
                 break
-            m = self._one(self._view[:n])
+            m = self._one(n)
             if m is not None:
                 got = m
         if got is not None:
@@ -136,7 +211,7 @@ class LinkReceiver:
                 return None
             finally:
                 self.sock.setblocking(False)
-            m = self._one(self._view[:n])
+            m = self._one(n)
             if m is not None:
                 self.latest = m
                 if m.seq == seq:

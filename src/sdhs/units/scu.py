@@ -40,7 +40,14 @@ def warm_scu(s, hs) -> None:
     from sdhs.platform.limits import NREP
     from sdhs.units import kernels as U
 
+    from sdhs.net import wire
+    from sdhs.units.safety import ArrayDecoder, LocationMessage
+
     plat = hs.platform
+    b = np.zeros(P.COMMAND.size, dtype=np.uint8)
+    wire.pack_command(b, 0, 0, 0, 0, 0, np.zeros(6), np.zeros(6))
+    dec = ArrayDecoder(wire.decode_location, LocationMessage)
+    wire.decode_location(b, b.size, dec.hdr, dec.scratch)
     U.scu_tick(hs.hp, plat.geo, plat.lim, np.array(hs.q_plan[0], dtype=float), np.zeros(6), np.zeros(6),
                plat.new_limiter_state(), np.zeros(160), np.zeros((2, 3, 3)), np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(NREP))
 
@@ -55,7 +62,8 @@ def run_scu(scenario_path, host: str, port: int, status_port: int, rig_addr, pac
     from sdhs.units import kernels as U
     from sdhs.units.health import UnitHealth
     from sdhs.units.rig import _timing
-    from sdhs.units.safety import FaultLog, LinkReceiver
+    from sdhs.net import wire
+    from sdhs.units.safety import ArrayDecoder, FaultLog, LinkReceiver, LocationMessage
     from sdhs.units.supervisor import EXTRA_TICKS, bind_udp, sleep_until_ns, run_unit, unit_executive, unit_system, wait_go, write_json
 
     s, hs = unit_system(scenario_path)
@@ -84,10 +92,11 @@ def run_scu(scenario_path, host: str, port: int, status_port: int, rig_addr, pac
     pub = Publisher(cols, source=SOURCE_SCU, host=host, port=publish_port or 0)
     log = FaultLog("scu", pub)
     sock = bind_udp(host, port)
-    rx = LinkReceiver("location", sock, P.unpack_location, stale_ns=None if lockstep else STALE_NS, watchdog_periods=watchdog_periods)
+    rx = LinkReceiver("location", sock, ArrayDecoder(wire.decode_location, LocationMessage), stale_ns=None if lockstep else STALE_NS, watchdog_periods=watchdog_periods)
     ssock = bind_udp(host, status_port)
     srx = LinkReceiver("status", ssock, P.unpack_status, stale_ns=None if lockstep else STALE_NS, watchdog_periods=watchdog_periods)
     buf = bytearray(P.COMMAND.size)
+    buf_u8 = np.frombuffer(buf, dtype=np.uint8)
     health = UnitHealth(LINKS, [rx, srx])
     i_health = len(SCU_HEAD)
     n_ticks = s.n_steps + EXTRA_TICKS
@@ -150,7 +159,7 @@ def run_scu(scenario_path, host: str, port: int, status_port: int, rig_addr, pac
                 st["holds"] += 1  # hold the last valid location (same q, twist: the same command)
             lflags = U.scu_tick(hp, plat.geo, plat.lim, q, tw, tw_prev, lim_state, pws, pm, q_cmd, legs_cmd, rates_cmd, rep)
         now = time.monotonic_ns()
-        P.pack_command(buf, k, now, t_origin[0], mode, flags, legs_cmd, rates_cmd)
+        wire.pack_command(buf_u8, k, now, t_origin[0], mode, flags, legs_cmd, rates_cmd)
         try:
             sock.sendto(buf, rig_addr)
         except OSError:
@@ -168,7 +177,7 @@ def run_scu(scenario_path, host: str, port: int, status_port: int, rig_addr, pac
             ex.request_stop()
         elif st["parking"] and st["settled"] and not lockstep and k * dt - st["t_settled"] > 0.05:
             # parked and at rest: tell the platform the run is over
-            P.pack_command(buf, k + 1, now, t_origin[0], mode, FLAG_DONE, legs_cmd, rates_cmd)
+            wire.pack_command(buf_u8, k + 1, now, t_origin[0], mode, FLAG_DONE, legs_cmd, rates_cmd)
             for _ in range(3):
                 try:
                     sock.sendto(buf, rig_addr)
