@@ -385,3 +385,16 @@ def loop_power(bp, ws, w_corr, rel):
     for i in range(3):
         dp += ws[W_F + i] * (ws[W_VGB + i] - rel[3 + i]) + ws[W_F + 3 + i] * (ws[W_WGB + i] - rel[6 + i])
     return dp
+
+
+@njit(cache=True, _nrt=False)
+def check_legs(legs, prev, lo, hi, step_lim):
+    """The platform's check of six leg lengths: -1 if every leg is within [lo, hi] and (for
+    ``step_lim`` >= 0) within ``step_lim`` of ``prev``; else 2 i for leg i outside the stroke,
+    2 i + 1 for leg i stepping too far (the first failing leg; NaN fails the stroke)."""
+    for i in range(6):
+        if not (lo <= legs[i] <= hi):
+            return 2 * i
+        if step_lim >= 0.0 and abs(legs[i] - prev[i]) > step_lim:
+            return 2 * i + 1
+    return -1

@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 
 from sdhs.net import packets as P
-from sdhs.net.wire import pack_status
-from sdhs.units.safety import WATCHDOG_PERIODS, LinkReceiver
+from sdhs.net.wire import decode_command, pack_status
+from sdhs.units.safety import WATCHDOG_PERIODS, ArrayDecoder, CommandMessage, LinkReceiver
 
 STALE_NS = 50_000_000  #: a command older than this is dropped (realtime)
 FLAG_RESET = 1  #: command flag: reset latched faults (legs at rest)
@@ -22,13 +22,14 @@ FLAG_END = 2  #: command / location flag: the run is over, the unit ends
 
 class PlatformAdapter:
     def __init__(self, sock, scu_addr, state_machine, lockstep: bool, watchdog_periods: int = WATCHDOG_PERIODS):
-        self.rx = LinkReceiver("command", sock, P.unpack_command, stale_ns=None if lockstep else STALE_NS,
-                               watchdog_periods=watchdog_periods)
+        self.rx = LinkReceiver("command", sock, ArrayDecoder(decode_command, CommandMessage),
+                               stale_ns=None if lockstep else STALE_NS, watchdog_periods=watchdog_periods)
         self.sock = sock
         self.scu_addr = scu_addr
         self.sm = state_machine
         self.lockstep = lockstep
-        self.last = None  #: the last command that drives the legs
+        self.last = None  #: the last command that drives the legs (None before the first)
+        self._applied = CommandMessage()  # its copy: the link's message object holds the newest datagram
         self.end_reason = ""
         self.status_sent = 0
         self._buf = bytearray(P.STATUS.size)
@@ -36,7 +37,8 @@ class PlatformAdapter:
         self._seq = 0
 
     def receive(self, k: int, t: float, legs_act, rates_act):
-        """(command to apply this tick or None, done)."""
+        """(command to apply this tick or None, done). The command is one object updated in place
+        (:class:`sdhs.units.safety.CommandMessage`): a newly applied one has a new ``seq``."""
         if self.lockstep:
             m = self.rx.wait_seq(k)
             if m is None:
@@ -52,8 +54,8 @@ class PlatformAdapter:
                 self.end_reason = "end of run (SCU)"
                 return None, True
             if self.sm.command(m.mode, m.flags, m.legs, legs_act, rates_act, t, m.seq):
-                self.last = m
-                return m, False
+                self.last = self._applied.copy_from(m)
+                return self.last, False
             return None, False
         if self.sm.state in (P.PlatformState.FAULT, P.PlatformState.IDLE):
             return None, False

@@ -144,8 +144,10 @@ def warm_rig(s, hs) -> None:
                s.mech.mtype, s.mech.mp, md, aux, wsp.mws, rws, hs.sensor.sp, st.sss, st.rng, s.dt, st.w_meas)
     rel = rws[U.RWS_REL : U.RWS_REL + 12]
     mech_telemetry(s.mech.mtype, s.mech.mp, md, aux, rel[0:3], rR, rel[3:6], rel[6:9], wsp.mws, np.zeros(NTEL))
-    wire.pack_status(np.zeros(P.STATUS.size, dtype=np.uint8), 0, 0, 0, 0, 0, 0, rig[U.RIG_LEGS : U.RIG_LEGS + 6],
-                     rig[U.RIG_LEGDOT : U.RIG_LEGDOT + 6])
+    b = np.zeros(P.STATUS.size, dtype=np.uint8)
+    wire.pack_status(b, 0, 0, 0, 0, 0, 0, rig[U.RIG_LEGS : U.RIG_LEGS + 6], rig[U.RIG_LEGDOT : U.RIG_LEGDOT + 6])
+    wire.decode_command(b, P.COMMAND.size, np.zeros(wire.NHDR, dtype=np.int64), np.zeros(12))
+    U.check_legs(legs, legs, 0.0, 1.0, -1.0)
     q = np.zeros(6)
     q[:3] = plat.home_p_GP_G
     location_to_leg_commands(plat.geo, plat.lim, q, plat.new_limiter_state(), np.zeros(160), legs, np.zeros(NREP))
@@ -209,7 +211,7 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
     sat_t = min([f["t"] for f in faults if f["kind"] == "saturate"], default=math.inf)
     sat = np.array([v if math.isfinite(v) else 1e6 for v in hs.sensor.sp[SP_SAT : SP_SAT + 6]])
     e2e = E2eMonitor(e2e_limit_ns(s), n_ticks, log)
-    last_drive = [None]
+    last_drive = [-1]  # seq of the last applied command
     st = {"code": 0, "end": "ticks exhausted", "ticks": 0, "parking_from_fault": False, "t_last_tick": 0.0,
           "caught_up": 0}
     warm_rig(s, hs)  # compile (or load) the kernels before 'ready'
@@ -219,8 +221,8 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
     def step(k):
         t = k * dt
         drive, done = adapter.receive(k, t, rig[U.RIG_LEGS : U.RIG_LEGS + 6], rig[U.RIG_LEGDOT : U.RIG_LEGDOT + 6])
-        if drive is not None and drive is not last_drive[0]:
-            last_drive[0] = drive
+        if drive is not None and drive.seq != last_drive[0]:  # newly applied (a held one keeps its seq)
+            last_drive[0] = drive.seq
             if drive.t_origin_ns and not lockstep:  # applied now, held over this tick
                 e2e.applied(k, t, time.monotonic_ns() - drive.t_origin_ns)
         if done:

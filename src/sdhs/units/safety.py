@@ -15,13 +15,17 @@ platform state machine (docs/protocols/platform.md), and the fault log.
 
 from __future__ import annotations
 
+import array
 import socket
 import time
+from fcntl import ioctl
+from termios import FIONREAD
 
 import numpy as np
 
 from sdhs.net import packets as P
 from sdhs.net.sequence import SequenceTracker
+from sdhs.units.kernels import check_legs
 
 WATCHDOG_PERIODS = 20  #: consecutive missing periods that trip a link's watchdog
 LOCKSTEP_TIMEOUT_S = 5.0  #: a lockstep unit gives up after waiting this long for one tick's input
@@ -83,6 +87,26 @@ class LocationMessage(ArrayMessage):
         self.seq, self.t_send_ns, self.t_origin_ns, self.dcu_state, self.flags, _ = hdr
 
 
+class CommandMessage(ArrayMessage):
+    """A command (sdhs.net.wire.decode_command): ``legs`` and ``rates`` are views of ``values``."""
+
+    __slots__ = ("mode", "flags", "legs", "rates")
+    nvals = 12
+
+    def __init__(self):
+        super().__init__()
+        self.mode = self.flags = 0
+        self.legs, self.rates = self.values[0:6], self.values[6:12]
+
+    def load(self, hdr: list) -> None:
+        self.seq, self.t_send_ns, self.t_origin_ns, self.mode, self.flags, _ = hdr
+
+    def copy_from(self, m: "CommandMessage") -> "CommandMessage":
+        self.seq, self.t_send_ns, self.t_origin_ns, self.mode, self.flags = m.seq, m.t_send_ns, m.t_origin_ns, m.mode, m.flags
+        self.values[:] = m.values
+        return self
+
+
 def sample_message(nvals: int):
     """The message class of a telemetry frame of ``nvals`` values (sdhs.net.wire.decode_frame)."""
     return type("FrameMessage", (ArrayMessage,), {"__slots__": (), "nvals": int(nvals)})
@@ -103,6 +127,7 @@ class ArrayDecoder:
         self.hdr = np.zeros(NHDR, dtype=np.int64)
         self.scratch = np.zeros(self.message.values.size)
         self.reasons = REASONS
+        kernel(np.zeros(1, dtype=np.uint8), 0, *self.args, self.hdr, self.scratch)  # load it now, not at the first datagram
 
     def accept(self) -> ArrayMessage:
         m = self.message
@@ -137,6 +162,8 @@ class LinkReceiver:
         self._view = memoryview(self._buf)  # datagrams are decoded from this buffer, not copied
         self._u8 = np.frombuffer(self._buf, dtype=np.uint8)
         self._array = decode if isinstance(decode, ArrayDecoder) else None
+        self._fd = sock.fileno()
+        self._nread = array.array("i", [0])
         self.sock.setblocking(False)
 
     def _one(self, n: int):
@@ -164,8 +191,12 @@ class LinkReceiver:
         return m if dec is None else dec.accept()
 
     def poll(self, max_packets: int = 64):
-        """Drain up to max_packets without blocking; the newest valid message, or None. Updates the watchdog."""
+        """Drain up to max_packets without blocking; the newest valid message, or None. Updates the watchdog.
+
+        After a datagram the socket's queue is asked (FIONREAD: the size of the next datagram,
+        0 if none) instead of trying another receive: an empty receive costs an exception."""
         got = None
+        fd, nread = self._fd, self._nread
         for _ in range(max_packets):
             try:
                 n = self.sock.recv_into(self._buf)
@@ -176,6 +207,9 @@ class LinkReceiver:
             m = self._one(n)
             if m is not None:
                 got = m
+            ioctl(fd, FIONREAD, nread, True)
+            if not nread[0]:
+                break
         if got is not None:
             self.latest = got
         self.period(got is not None)
@@ -249,8 +283,10 @@ class PlatformStateMachine:
         self.state = S.IDLE
         self.fault_bits = 0
         self.history: list[tuple[float, str]] = [(0.0, "idle")]
-        self._prev = list(self.home)
+        self._prev = np.array(self.home, dtype=np.float64)  #: the last applied command's legs
         self._prev_seq = None
+        self._lo, self._hi = self.length_min - 1e-9, self.length_max + 1e-9  # a command's stroke
+        self._lo_act, self._hi_act = self.length_min - 1e-6, self.length_max + 1e-6  # the actual legs' stroke
 
     def _go(self, state: int, t: float) -> None:
         if state != self.state:
@@ -266,16 +302,17 @@ class PlatformStateMachine:
     def validate(self, legs, t: float, ticks: int = 1) -> bool:
         """True if a command may be applied (``ticks``: SCU ticks since the last applied one);
         else a fault is latched."""
-        tol = 1e-9
-        step_max = self.step_max * max(1, ticks)
-        for i in range(6):
-            if not (self.length_min - tol <= legs[i] <= self.length_max + tol):
-                self.latch(F.STROKE, t, f"command leg {i} = {legs[i]:.6f} m outside the stroke")
-                return False
-            if abs(legs[i] - self._prev[i]) > step_max * (1 + 1e-6) + 1e-12:
-                self.latch(F.INVALID_COMMAND, t, f"command leg {i} jumps {legs[i] - self._prev[i]:.3e} m in one tick")
-                return False
-        return True
+        legs = np.asarray(legs, dtype=np.float64)
+        step_lim = self.step_max * max(1, ticks) * (1 + 1e-6) + 1e-12
+        r = check_legs(legs, self._prev, self._lo, self._hi, step_lim)
+        if r < 0:
+            return True
+        i = r // 2
+        if r % 2 == 0:
+            self.latch(F.STROKE, t, f"command leg {i} = {legs[i]:.6f} m outside the stroke")
+        else:
+            self.latch(F.INVALID_COMMAND, t, f"command leg {i} jumps {legs[i] - self._prev[i]:.3e} m in one tick")
+        return False
 
     def command(self, mode: int, flags: int, legs, legs_act, rates_act, t: float, seq: int | None = None) -> bool:
         """Apply the state machine to one valid command; True if the command drives the legs."""
@@ -287,7 +324,7 @@ class PlatformStateMachine:
         ticks = 1 if seq is None or self._prev_seq is None else (seq - self._prev_seq) % (1 << 32)
         if not self.validate(legs, t, ticks):
             return False
-        self._prev = [float(v) for v in legs]
+        self._prev[:] = legs
         self._prev_seq = seq
         if mode == S.PARKING:
             if self.state in (S.ENGAGED, S.RAMP, S.NEUTRAL_HOLD, S.ENGAGING):
@@ -315,10 +352,11 @@ class PlatformStateMachine:
             self._go(S.SETTLED, t)
 
     def check_actual(self, legs_act, t: float) -> None:
-        for i in range(6):
-            if not (self.length_min - 1e-6 <= legs_act[i] <= self.length_max + 1e-6):
-                self.latch(F.STROKE, t, f"actual leg {i} = {legs_act[i]:.6f} m outside the stroke")
-                return
+        legs_act = np.asarray(legs_act, dtype=np.float64)
+        r = check_legs(legs_act, legs_act, self._lo_act, self._hi_act, -1.0)
+        if r >= 0:
+            i = r // 2
+            self.latch(F.STROKE, t, f"actual leg {i} = {legs_act[i]:.6f} m outside the stroke")
 
 
 def parse_faults(items: list[str]) -> list[dict]:
