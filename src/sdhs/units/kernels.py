@@ -31,7 +31,7 @@ from sdhs.dynamics.dcu import dcu_step
 from sdhs.dynamics.outputs import location_q
 from sdhs.dynamics.two_body import W_F, W_PGB, W_RGB, W_VGB, W_WGB, relative_kinematics, sensor_to_body_wrench, wrench_to_sensor
 from sdhs.math.rotations import R_to_cardan_yzx, R_to_quat, cardan_yzx_to_R, quat_mul
-from sdhs.mechanism.kernel import NAUX, mech_eval, mech_update
+from sdhs.mechanism.kernel import NAUX, NDISS, NTEL, NXM, mech_eval, mech_telemetry, mech_update
 from sdhs.platform.kinematics import fk_solve, leg_jacobian, solve6
 from sdhs.platform.leg_commands import location_to_leg_commands
 from sdhs.platform.servo import SS_V, servo_step
@@ -398,3 +398,48 @@ def check_legs(legs, prev, lo, hi, step_lim):
         if step_lim >= 0.0 and abs(legs[i] - prev[i]) > step_lim:
             return 2 * i + 1
     return -1
+
+
+NRIG_HEAD = 5  #: the rig row's head: k, t, code, platform_state, platform_fault_bits (units/rig.py)
+
+
+@njit(cache=True, _nrt=False)
+def rig_row(row, k, t, code, state, fault_bits, e2e_ns, with_tel, mtype, mp, md, aux, rig, rig_p, rig_R, rws, mws,
+            legs_cmd, tel):
+    """The rig's row up to its health columns (sdhs.units.rig.rig_record_columns): head, the
+    mechanism's dissipation accumulators and stored energy, its telemetry (``with_tel``; else
+    zeros), actual and applied legs, the true wrench at the sensor, the actual plate pose (p,
+    Cardan YZX), servo and sensor flags, the end-to-end delay. Returns the index after it."""
+    row[0] = k
+    row[1] = t
+    row[2] = code
+    row[3] = state
+    row[4] = fault_bits
+    i = NRIG_HEAD
+    for j in range(NDISS):
+        row[i + j] = aux[NXM + j]
+    i += NDISS
+    row[i] = rig[RIG_STORED]
+    i += 1
+    if with_tel:
+        rel = rws[RWS_REL : RWS_REL + 12]
+        mech_telemetry(mtype, mp, md, aux, rel[0:3], rig_R, rel[3:6], rel[6:9], mws, tel)
+    else:
+        for j in range(NTEL):
+            tel[j] = 0.0
+    for j in range(NTEL):
+        row[i + j] = tel[j]
+    i += NTEL
+    for j in range(6):
+        row[i + j] = rig[RIG_LEGS + j]
+        row[i + 6 + j] = rig[RIG_LEGDOT + j]
+        row[i + 12 + j] = legs_cmd[j]
+        row[i + 18 + j] = rig[RIG_W_S + j]
+    i += 24
+    for j in range(3):
+        row[i + j] = rig_p[j]
+    R_to_cardan_yzx(rig_R, row[i + 3 : i + 6])
+    row[i + 6] = rig[RIG_SERVO]
+    row[i + 7] = rig[RIG_SENSOR]
+    row[i + 8] = e2e_ns
+    return i + 9

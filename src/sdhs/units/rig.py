@@ -129,7 +129,7 @@ def warm_rig(s, hs) -> None:
     """Call the rig's kernels once on scratch arrays (numba compiles or loads them)."""
     from sdhs.dynamics.outputs import Workspace
     from sdhs.loops.hil import new_rig_state
-    from sdhs.mechanism.kernel import NTEL, mech_telemetry
+    from sdhs.mechanism.kernel import NTEL
     from sdhs.net import wire
     from sdhs.platform.leg_commands import location_to_leg_commands
     from sdhs.platform.limits import NREP
@@ -142,12 +142,12 @@ def warm_rig(s, hs) -> None:
     legs = np.array(plat.home_legs, dtype=float)
     U.rig_tick(hs.hp, s.bp, plat.geo, plat.sp, plat.fko, st.servo_state, rig, st.rig_p, rR, legs.copy(), np.zeros(6),
                s.mech.mtype, s.mech.mp, md, aux, wsp.mws, rws, hs.sensor.sp, st.sss, st.rng, s.dt, st.w_meas)
-    rel = rws[U.RWS_REL : U.RWS_REL + 12]
-    mech_telemetry(s.mech.mtype, s.mech.mp, md, aux, rel[0:3], rR, rel[3:6], rel[6:9], wsp.mws, np.zeros(NTEL))
     b = np.zeros(P.STATUS.size, dtype=np.uint8)
     wire.pack_status(b, 0, 0, 0, 0, 0, 0, rig[U.RIG_LEGS : U.RIG_LEGS + 6], rig[U.RIG_LEGDOT : U.RIG_LEGDOT + 6])
     wire.decode_command(b, P.COMMAND.size, np.zeros(wire.NHDR, dtype=np.int64), np.zeros(12))
     U.check_legs(legs, legs, 0.0, 1.0, -1.0)
+    U.rig_row(np.zeros(len(rig_record_columns(s.mech))), 0, 0.0, 0, 0, 0, 0, True, s.mech.mtype, s.mech.mp, md, aux, rig,
+              st.rig_p, rR, rws, wsp.mws, legs, np.zeros(NTEL))
     q = np.zeros(6)
     q[:3] = plat.home_p_GP_G
     location_to_leg_commands(plat.geo, plat.lim, q, plat.new_limiter_state(), np.zeros(160), legs, np.zeros(NREP))
@@ -157,7 +157,7 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
             faults: list[dict], wait_for_go: bool, publish_port: int | None = None, rt_priority: int = 0) -> int:
     from sdhs.dynamics import layout as L  # noqa: F401
     from sdhs.math.rotations import R_to_cardan_yzx
-    from sdhs.mechanism.kernel import NDISS, NTEL, NXM, mech_telemetry
+    from sdhs.mechanism.kernel import NTEL
     from sdhs.platform.limits import LS_CMD, LS_V, LS_Y, NREP
     from sdhs.platform.leg_commands import location_to_leg_commands
     from sdhs.sensor.ft_sensor import SAT_ANY, SP_SAT
@@ -183,7 +183,6 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
 
     wsp = Workspace()
     tel = np.zeros(NTEL)
-    qa = np.zeros(3)
     legs_cmd = np.array(plat.home_legs, dtype=float)
     rates_cmd = np.zeros(6)
     park_state = plat.new_limiter_state()
@@ -207,6 +206,8 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
     row = np.zeros(len(cols))
     health = UnitHealth(LINKS, [adapter.rx])
     i_health = len(cols) - len(health.columns)
+    assert i_health == U.rig_row(row, 0, 0.0, 0, 0, 0, 0, True, s.mech.mtype, s.mech.mp, md, aux, rig, rig_p, rig_R, rws,
+                                 wsp.mws, legs_cmd, tel), "rig_row and rig_record_columns disagree"
     nan_t = min([f["t"] for f in faults if f["kind"] == "nan-sample"], default=math.inf)
     sat_t = min([f["t"] for f in faults if f["kind"] == "saturate"], default=math.inf)
     sat = np.array([v if math.isfinite(v) else 1e6 for v in hs.sensor.sp[SP_SAT : SP_SAT + 6]])
@@ -275,32 +276,10 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
         except OSError:
             pass
         adapter.send_status(k, now, rig[U.RIG_LEGS : U.RIG_LEGS + 6], rig[U.RIG_LEGDOT : U.RIG_LEGDOT + 6])
-        # own rows (mechanism telemetry only on the rows the in-process loop records)
+        # own row (mechanism telemetry only on the rows the in-process loop records)
         kk = k + 1
-        if kk % re == 0 or code != 0:
-            rel = rws[U.RWS_REL : U.RWS_REL + 12]
-            mech_telemetry(s.mech.mtype, s.mech.mp, md, aux, rel[0:3], rig_R, rel[3:6], rel[6:9], wsp.mws, tel)
-        else:
-            tel[:] = 0.0
-        row[0], row[1], row[2], row[3], row[4] = k, t + dt, code, sm.state, sm.fault_bits
-        i = len(RIG_HEAD)
-        row[i : i + NDISS] = aux[NXM : NXM + NDISS]
-        i += NDISS
-        row[i] = rig[U.RIG_STORED]
-        i += 1
-        row[i : i + NTEL] = tel
-        i += NTEL
-        row[i : i + 6] = rig[U.RIG_LEGS : U.RIG_LEGS + 6]
-        row[i + 6 : i + 12] = rig[U.RIG_LEGDOT : U.RIG_LEGDOT + 6]
-        row[i + 12 : i + 18] = legs_cmd
-        row[i + 18 : i + 24] = rig[U.RIG_W_S : U.RIG_W_S + 6]
-        i += 24
-        row[i : i + 3] = rig_p
-        R_to_cardan_yzx(rig_R, qa)
-        row[i + 3 : i + 6] = qa
-        row[i + 6] = rig[U.RIG_SERVO]
-        row[i + 7] = rig[U.RIG_SENSOR]
-        row[i + 8] = e2e.last_ns
+        U.rig_row(row, k, t + dt, code, sm.state, sm.fault_bits, e2e.last_ns, kk % re == 0 or code != 0, s.mech.mtype,
+                  s.mech.mp, md, aux, rig, rig_p, rig_R, rws, wsp.mws, legs_cmd, tel)
         health.fill(row, i_health, k)
         rec.append(row)
         pub.publish(row, now)

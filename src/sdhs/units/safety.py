@@ -107,6 +107,21 @@ class CommandMessage(ArrayMessage):
         return self
 
 
+class StatusMessage(ArrayMessage):
+    """A platform status (sdhs.net.wire.decode_status): ``legs`` and ``rates`` are views of ``values``."""
+
+    __slots__ = ("echo_seq", "state", "fault_bits", "legs", "rates")
+    nvals = 12
+
+    def __init__(self):
+        super().__init__()
+        self.echo_seq = self.state = self.fault_bits = 0
+        self.legs, self.rates = self.values[0:6], self.values[6:12]
+
+    def load(self, hdr: list) -> None:
+        self.seq, self.t_send_ns, self.t_origin_ns, self.echo_seq, self.state, self.fault_bits = hdr
+
+
 def sample_message(nvals: int):
     """The message class of a telemetry frame of ``nvals`` values (sdhs.net.wire.decode_frame)."""
     return type("FrameMessage", (ArrayMessage,), {"__slots__": (), "nvals": int(nvals)})

@@ -41,13 +41,13 @@ def warm_scu(s, hs) -> None:
     from sdhs.units import kernels as U
 
     from sdhs.net import wire
-    from sdhs.units.safety import ArrayDecoder, LocationMessage
+    from sdhs.units.safety import ArrayDecoder, LocationMessage, StatusMessage
 
     plat = hs.platform
     b = np.zeros(P.COMMAND.size, dtype=np.uint8)
     wire.pack_command(b, 0, 0, 0, 0, 0, np.zeros(6), np.zeros(6))
-    dec = ArrayDecoder(wire.decode_location, LocationMessage)
-    wire.decode_location(b, b.size, dec.hdr, dec.scratch)
+    ArrayDecoder(wire.decode_location, LocationMessage)  # loads the decoders
+    ArrayDecoder(wire.decode_status, StatusMessage)
     U.scu_tick(hs.hp, plat.geo, plat.lim, np.array(hs.q_plan[0], dtype=float), np.zeros(6), np.zeros(6),
                plat.new_limiter_state(), np.zeros(160), np.zeros((2, 3, 3)), np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(NREP))
 
@@ -63,7 +63,7 @@ def run_scu(scenario_path, host: str, port: int, status_port: int, rig_addr, pac
     from sdhs.units.health import UnitHealth
     from sdhs.units.rig import _timing
     from sdhs.net import wire
-    from sdhs.units.safety import ArrayDecoder, FaultLog, LinkReceiver, LocationMessage
+    from sdhs.units.safety import ArrayDecoder, FaultLog, LinkReceiver, LocationMessage, StatusMessage
     from sdhs.units.supervisor import EXTRA_TICKS, bind_udp, sleep_until_ns, run_unit, unit_executive, unit_system, wait_go, write_json
 
     s, hs = unit_system(scenario_path)
@@ -94,7 +94,7 @@ def run_scu(scenario_path, host: str, port: int, status_port: int, rig_addr, pac
     sock = bind_udp(host, port)
     rx = LinkReceiver("location", sock, ArrayDecoder(wire.decode_location, LocationMessage), stale_ns=None if lockstep else STALE_NS, watchdog_periods=watchdog_periods)
     ssock = bind_udp(host, status_port)
-    srx = LinkReceiver("status", ssock, P.unpack_status, stale_ns=None if lockstep else STALE_NS, watchdog_periods=watchdog_periods)
+    srx = LinkReceiver("status", ssock, ArrayDecoder(wire.decode_status, StatusMessage), stale_ns=None if lockstep else STALE_NS, watchdog_periods=watchdog_periods)
     buf = bytearray(P.COMMAND.size)
     buf_u8 = np.frombuffer(buf, dtype=np.uint8)
     health = UnitHealth(LINKS, [rx, srx])
