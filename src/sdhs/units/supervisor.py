@@ -67,6 +67,9 @@ def wait_for_monitor_client(url: str, timeout_s: float) -> bool:
     return False
 
 
+SUPERVISE_POLL_S = 0.05  #: the supervisor checks its units this often during a run
+
+
 def unit_executive(dt: float, n_ticks: int, lockstep: bool, t0_ns: int, rt_priority: int, health):
     """A unit's executive: ``afap`` in lockstep (the waits are in the step), else realtime with
     tick 0 at the absolute time ``t0_ns`` (the unit's phase) and, for ``rt_priority`` > 0,
@@ -275,13 +278,18 @@ def run_distributed(spec, out_dir: Path, pacing: str = "lockstep", faults: list[
         killed = None
         limit_s = max(30.0, 3.0 * spec.run.duration + 20.0) if pacing == "lockstep" else spec.run.duration + 20.0
         deadline = time.monotonic() + limit_s
+        kill_at = t0 + int(min(kill_t) * 1e9) if kill_t else None
         while time.monotonic() < deadline:
             if all(p.poll() is not None for p in procs.values()):
                 break
-            if kill_t and killed is None and time.monotonic_ns() >= t0 + int(min(kill_t) * 1e9):
+            now = time.monotonic_ns()
+            if kill_at is not None and killed is None and now >= kill_at:
                 os.killpg(procs["dcu"].pid, signal.SIGKILL)
                 killed = (time.monotonic_ns() - t0) / 1e9
-            time.sleep(0.005)
+            # wake rarely (each wake-up of this process on the units' CPUs costs them cache), but
+            # on time for a pending kill
+            nap = SUPERVISE_POLL_S if kill_at is None or killed is not None else min(SUPERVISE_POLL_S, max(0.0, (kill_at - now) * 1e-9))
+            time.sleep(nap)
         codes = {name: _stop(p, STOP_GRACE_S) for name, p in procs.items()}
     finally:
         for p in procs.values():
