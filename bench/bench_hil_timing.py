@@ -134,7 +134,7 @@ def _one() -> dict:
         s = json.loads((Path(tmp) / "summary.json").read_text())
     d = s["distributed"]
     out = {"exit": p.returncode, "captured": bool(s["mechanism"].get("captured")),
-           "verdict": s["verdict"], "faults": len(s["faults"]), "e2e": d.get("e2e_delay")}
+           "verdict": s["verdict"], "faults": len(s["faults"]), "e2e": d.get("e2e_delay"), "host_steal_s": d.get("host_steal_s")}
     for u in UNITS:
         t = d["timing"][u]
         out[u] = {
@@ -196,6 +196,7 @@ def run() -> dict:
 
 def report(r: dict) -> str:
     s = r["summary"]
+    r_runs = r["runs"]
     lines = [f"`sdhs hil paper --pacing realtime`, {REPEATS} runs (medians); goal: compute p99.9 < 5 % of the step, "
              "no overrun caused by our own compute", "",
              "| unit | wall p50 (us) | wall p99.9 (us) | CPU p50 (us) | CPU p99 (us) | CPU p99.9 (us) | p99.9 / step | "
@@ -221,4 +222,6 @@ def report(r: dict) -> str:
     lines.append(f"units' CPU p99.9 / their socket floor's: "
                  + ", ".join(f"{u} {s[u]['cpu_p999_us'] / s['io_floor'][u]['cpu_p999_us']:.1f}x" for u in UNITS))
     lines.append(f"verdicts: {s['verdicts']}; captured: {s['captured']}")
+    lines.append("CPU time the host took from this VM during each run (steal): "
+                 + ", ".join("n/a" if r.get("host_steal_s") is None else f"{r['host_steal_s'] * 1e3:.0f} ms" for r in r_runs))
     return "\n".join(lines)

@@ -70,6 +70,17 @@ def wait_for_monitor_client(url: str, timeout_s: float) -> bool:
 SUPERVISE_POLL_S = 0.05  #: the supervisor checks its units this often during a run
 
 
+def host_steal_s() -> float | None:
+    """CPU time the host has taken from this machine's CPUs since boot ("steal" of /proc/stat:
+    time a virtual CPU wanted to run and the hypervisor ran something else); None if unknown."""
+    try:
+        with open("/proc/stat") as f:
+            fields = f.readline().split()
+        return int(fields[8]) / os.sysconf("SC_CLK_TCK") if fields[0] == "cpu" and len(fields) > 8 else None
+    except (OSError, ValueError, IndexError):
+        return None
+
+
 def unit_executive(dt: float, n_ticks: int, lockstep: bool, t0_ns: int, rt_priority: int, health):
     """A unit's executive: ``afap`` in lockstep (the waits are in the step), else realtime with
     tick 0 at the absolute time ``t0_ns`` (the unit's phase) and, for ``rt_priority`` > 0,
@@ -247,6 +258,7 @@ def run_distributed(spec, out_dir: Path, pacing: str = "lockstep", faults: list[
     procs = {}
     monitor_proc = None
     t_start = time.monotonic()
+    steal0 = host_steal_s()
     try:
         procs["rig"] = _spawn(["rig", *common, "--port", str(p_rig), "--dcu", f"{host}:{p_dcu}", "--scu", f"{host}:{p_status}",
                                "--record", str(units_dir / "rig.arrows"), "--final", str(units_dir / "rig.json"),
@@ -309,7 +321,9 @@ def run_distributed(spec, out_dir: Path, pacing: str = "lockstep", faults: list[
 
             stop_monitor_process(monitor_proc)
     wall = time.monotonic() - t_start
-    return merge_run(system, hs, out_dir, pacing, faults, codes, killed, wall)
+    steal1 = host_steal_s()
+    steal = steal1 - steal0 if steal0 is not None and steal1 is not None else None
+    return merge_run(system, hs, out_dir, pacing, faults, codes, killed, wall, steal)
 
 
 # ---- merging the units' recordings ---------------------------------------------------------
@@ -442,7 +456,8 @@ def _platform_check(hs, rig) -> dict:
     }
 
 
-def merge_run(system, hs, out_dir: Path, pacing: str, faults: list[dict], codes: dict, killed, wall: float) -> HilRunOutcome:
+def merge_run(system, hs, out_dir: Path, pacing: str, faults: list[dict], codes: dict, killed, wall: float,
+              host_steal: float | None = None) -> HilRunOutcome:
     from sdhs.loops.hil import END_FK, END_NO_CONTACT, HIL_COLUMNS, hil_summary
     from sdhs.dynamics import outputs as O
     from sdhs.runner import RunResult, end_reason, failure_of, summarize
@@ -497,6 +512,7 @@ def merge_run(system, hs, out_dir: Path, pacing: str, faults: list[dict], codes:
         "faults_injected": faults,
         "exit_codes": codes,
         "wall_time_s": wall,
+        "host_steal_s": host_steal,  # CPU time the hypervisor took from this VM during the run (both CPUs)
         "timing": {name: (f or {}).get("executive") for name, f in (("dcu", dcu_f), ("scu", scu_f), ("rig", rig_f))},
         "overruns": {name: ((f or {}).get("executive") or {}).get("overruns") for name, f in (("dcu", dcu_f), ("scu", scu_f), ("rig", rig_f))},
         "e2e_delay": (rig_f or {}).get("e2e_delay"),
