@@ -123,6 +123,28 @@ def test_kernel_cache_digest_covers_the_kernel_sources_only():
     assert not {"units/rig.py", "units/dcu.py", "units/scu.py", "runner.py"} & names, sorted(names)
 
 
+def test_kernel_cache_directory_is_inherited_not_nested(tmp_path, monkeypatch):
+    """A unit process inherits NUMBA_CACHE_DIR from `sdhs hil` (already the digest directory):
+    it must use that directory, where the supervisor compiled the kernels, not a nested one."""
+    import os
+
+    import numba
+
+    from sdhs import _kernel_cache
+
+    kept = numba.config.CACHE_DIR  # configure() points this process's numba there too: restore it
+    try:
+        monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+        first = _kernel_cache.configure()
+        assert first.startswith(str(tmp_path)) and os.path.basename(first).startswith("sdhs-")
+        assert os.environ["NUMBA_CACHE_DIR"] == first
+        assert _kernel_cache.configure() == first  # the child's view: the same directory
+        monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "elsewhere"))
+        assert _kernel_cache.configure() == str(tmp_path / "elsewhere" / os.path.basename(first))
+    finally:
+        numba.config.CACHE_DIR = kept
+
+
 def test_a_preset_name_wins_over_a_directory_of_that_name(tmp_path, monkeypatch):
     from sdhs.config.loader import ScenarioError, scenario_source
 

@@ -126,11 +126,11 @@ def test_reorder_is_counted_late_and_survived(tmp_path):
     lk = s["distributed"]["links"]["location_dcu_to_scu"]
     n = lk["injected"]["reordered"]
     assert 25 <= n <= 100, lk
-    # each held-back location arrives after a newer one: dropped as late (a host stall can make
+    _limits_ok(s)
+    _skip_if_host_stalled(s, 10.0)  # a stall stops the run safely and the SCU early: the counts below need the whole run
+    # each held-back location arrives after a newer one: dropped as late (a shorter stall can make
     # a few of them stale instead)
     assert n - 3 <= lk["late"] + lk["stale"] <= n + 3, lk
-    _limits_ok(s)
-    _skip_if_host_stalled(s, 10.0)
     assert s["faults"] == [] and s["hil"]["triggered"]
 
 

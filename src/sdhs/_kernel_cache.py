@@ -65,7 +65,10 @@ def configure() -> str | None:
     base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
         os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "sdhs", "numba"
     )
-    path = os.path.join(base, f"sdhs-{_digest(Path(__file__).resolve().parent)}")
+    name = f"sdhs-{_digest(Path(__file__).resolve().parent)}"
+    # a child process inherits NUMBA_CACHE_DIR already pointing at this directory: use it as it
+    # is (the units must load what the supervisor compiled, not nest a cache of their own)
+    path = base if os.path.basename(os.path.normpath(base)) == name else os.path.join(base, name)
     try:
         os.makedirs(path, exist_ok=True)
     except OSError:
@@ -79,3 +82,23 @@ def configure() -> str | None:
     except AttributeError:
         pass
     return path
+
+
+def freeze_kernels() -> int:
+    """Forbid compiling (and loading from the cache) any further signature of sdhs's kernels in
+    this process: a unit calls this after its warm-up, so that a kernel called in the loop with
+    types the warm-up did not cover fails at once (TypeError) instead of stalling the loop for
+    the compile. Returns the number of kernels frozen."""
+    import sys
+
+    n = 0
+    for name, mod in list(sys.modules.items()):
+        if not name.startswith("sdhs.") or mod is None:
+            continue
+        for obj in list(vars(mod).values()):
+            # numba dispatchers (duck-typed: this module stays out of the kernel digest); one never
+            # called has no signature and stays as it is (numba cannot freeze it)
+            if callable(getattr(obj, "disable_compile", None)) and getattr(obj, "_can_compile", False) and obj.signatures:
+                obj.disable_compile()
+                n += 1
+    return n

@@ -54,7 +54,7 @@ _PACING_OPT = typer.Option("lockstep", "--pacing", help=_PACING)
 _HOST_OPT = typer.Option("127.0.0.1", "--host", help="address to bind")
 _PUBLISH_OPT = typer.Option(0, "--publish-port", help="telemetry publisher port (0: any)")
 _WAIT_GO_OPT = typer.Option(False, "--wait-go", help="print 'ready', then wait for 'go T0_NS' on stdin")
-_RT_OPT = typer.Option(0, "--rt-priority", metavar="N", help="realtime pacing: SCHED_FIFO priority 1..99 and CPU wake-up latency 0 (/dev/cpu_dma_latency) (0: neither; refused -> reported)")
+_RT_OPT = typer.Option(0, "--rt-priority", metavar="N", help="realtime pacing: SCHED_FIFO priority 1..99, CPU wake-up latency 0 (/dev/cpu_dma_latency) and memory locked (mlockall) (0: none of them; refused -> reported)")
 
 
 def _record_opt(unit: str):
@@ -171,7 +171,7 @@ def hil_cmd(
     monitor: bool = typer.Option(False, "--monitor", help="start the live monitor on the units' telemetry"),
     monitor_wait: float = typer.Option(0.0, "--monitor-wait", metavar="S", help="with --monitor: hold the start until a browser has the page open, at most S seconds (<= 60)"),
     host: str = typer.Option("127.0.0.1", "--host", help="address of every unit"),
-    rt_priority: int = typer.Option(80, "--rt-priority", metavar="N", help="realtime pacing: the units' SCHED_FIFO priority 1..99, with CPU wake-up latency 0 (/dev/cpu_dma_latency) (0: neither); what the OS refuses is reported in summary.json"),
+    rt_priority: int = typer.Option(80, "--rt-priority", metavar="N", help="realtime pacing: the units' SCHED_FIFO priority 1..99, with CPU wake-up latency 0 (/dev/cpu_dma_latency) and memory locked (mlockall) (0: none of them); what the OS refuses is reported in summary.json"),
 ) -> None:
     """Distributed HIL: rig, SCU and DCU as processes over UDP; writes the results folder."""
     from sdhs.config.loader import ScenarioError, load_scenario

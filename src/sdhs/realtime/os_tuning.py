@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 MCL_CURRENT = 1
 MCL_FUTURE = 2
+MCL_ONFAULT = 4  #: Linux >= 4.4: lock each page when it is first touched, not all at once
 PR_SET_TIMERSLACK = 29
 PR_GET_TIMERSLACK = 30
 
@@ -37,7 +38,11 @@ class OsTuning:
 
     * ``cpus``          CPU indices for ``sched_setaffinity`` (e.g. ``(1,)``)
     * ``fifo_priority`` 1..99 for ``SCHED_FIFO`` (keep it below the kernel's own threads, e.g. 80)
-    * ``mlockall``      lock current and future pages (``MCL_CURRENT | MCL_FUTURE``)
+    * ``mlockall``      lock current and future pages (``MCL_CURRENT | MCL_FUTURE``): none of
+      the loop's memory can be paged out (a page fault from disk stalls a tick for milliseconds)
+    * ``mlock_on_fault`` with ``mlockall``: ``| MCL_ONFAULT``, lock the pages that are in memory
+      and each further one when it is touched, instead of reading the whole address space in
+      first (with numba's and LLVM's libraries mapped, that costs seconds)
     * ``timer_slack_ns`` ``prctl(PR_SET_TIMERSLACK)`` for SCHED_OTHER sleeps (1 = tightest)
     * ``cpu_dma_latency_us`` hold ``/dev/cpu_dma_latency`` at this value (0: no deep C-states)
       for the run, as cyclictest does
@@ -46,6 +51,7 @@ class OsTuning:
     cpus: tuple[int, ...] | None = None
     fifo_priority: int | None = None
     mlockall: bool = False
+    mlock_on_fault: bool = False
     timer_slack_ns: int | None = None
     cpu_dma_latency_us: int | None = None
 
@@ -134,7 +140,9 @@ def apply_os_tuning(tuning: OsTuning) -> dict:
         r = report["mlockall"]
         try:
             libc = _libc()
-            if libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0:
+            flags = MCL_CURRENT | MCL_FUTURE | (MCL_ONFAULT if tuning.mlock_on_fault else 0)
+            r["flags"] = "MCL_CURRENT|MCL_FUTURE" + ("|MCL_ONFAULT" if tuning.mlock_on_fault else "")
+            if libc.mlockall(flags) == 0:
                 r["applied"] = True
             else:
                 r["error"] = f"mlockall refused: {_errno_text(ctypes.get_errno())}"

@@ -79,7 +79,7 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
     from sdhs.net import wire
     from sdhs.units.rig import NSAMPLE, SAMPLE_SCHEMA, SM_P, SM_R, SM_REL, SM_W, SOURCE_RIG, _timing
     from sdhs.units.safety import ArrayDecoder, FaultLog, LinkReceiver, SendFaults, sample_message
-    from sdhs.units.supervisor import bind_udp, sleep_until_ns, run_unit, unit_executive, unit_system, wait_go, write_json
+    from sdhs.units.supervisor import UNIT_SETUP_NS, bind_udp, sleep_until_ns, run_unit, unit_executive, unit_system, wait_go, write_json
 
     s, hs = unit_system(scenario_path)
     plat = hs.platform
@@ -124,9 +124,12 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
           "t_freeze": None, "sent": 0, "t_last_tick": 0.0, "caught_up": 0}
     t_origin = [0]
     warm_dcu(s, hs)  # compile (or load) the kernels before 'ready': the first tick must not wait for numba
+    from sdhs._kernel_cache import freeze_kernels
+
+    freeze_kernels()
     t0 = wait_go(wait_for_go)
     t0 += PHASE_NS
-    sleep_until_ns(t0 - 3_000_000)
+    sleep_until_ns(t0 - UNIT_SETUP_NS)
 
     def send(k, t, state, flags):
         now = time.monotonic_ns()

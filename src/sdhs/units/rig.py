@@ -167,7 +167,7 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
     from sdhs.units.health import UnitHealth
     from sdhs.units.platform_adapter import PlatformAdapter
     from sdhs.units.safety import FaultLog, PlatformStateMachine
-    from sdhs.units.supervisor import EXTRA_TICKS, bind_udp, sleep_until_ns, run_unit, unit_executive, unit_system, wait_go, write_json
+    from sdhs.units.supervisor import UNIT_SETUP_NS, EXTRA_TICKS, bind_udp, sleep_until_ns, run_unit, unit_executive, unit_system, wait_go, write_json
 
     s, hs = unit_system(scenario_path)
     plat = hs.platform
@@ -216,8 +216,11 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
     st = {"code": 0, "end": "ticks exhausted", "ticks": 0, "parking_from_fault": False, "t_last_tick": 0.0,
           "caught_up": 0}
     warm_rig(s, hs)  # compile (or load) the kernels before 'ready'
+    from sdhs._kernel_cache import freeze_kernels
+
+    freeze_kernels()
     t0 = wait_go(wait_for_go)
-    sleep_until_ns(t0 - 2_000_000)
+    sleep_until_ns(t0 - UNIT_SETUP_NS)
 
     def step(k):
         t = k * dt

@@ -336,7 +336,11 @@ class PlatformStateMachine:
                 self.fault_bits = 0
                 self._go(S.IDLE, t)
             return False
-        ticks = 1 if seq is None or self._prev_seq is None else (seq - self._prev_seq) % (1 << 32)
+        # ticks of the SCU since the last applied command; before the first one, since the SCU's
+        # tick 0 (its seq), where its limiter starts from the home pose: the SCU may have started
+        # ticking before the platform did
+        prev = -1 if self._prev_seq is None else self._prev_seq
+        ticks = 1 if seq is None else (seq - prev) % (1 << 32)
         if not self.validate(legs, t, ticks):
             return False
         self._prev[:] = legs

@@ -64,7 +64,7 @@ def run_scu(scenario_path, host: str, port: int, status_port: int, rig_addr, pac
     from sdhs.units.rig import _timing
     from sdhs.net import wire
     from sdhs.units.safety import ArrayDecoder, FaultLog, LinkReceiver, LocationMessage, StatusMessage
-    from sdhs.units.supervisor import EXTRA_TICKS, bind_udp, sleep_until_ns, run_unit, unit_executive, unit_system, wait_go, write_json
+    from sdhs.units.supervisor import UNIT_SETUP_NS, EXTRA_TICKS, bind_udp, sleep_until_ns, run_unit, unit_executive, unit_system, wait_go, write_json
 
     s, hs = unit_system(scenario_path)
     plat = hs.platform
@@ -107,9 +107,12 @@ def run_scu(scenario_path, host: str, port: int, status_port: int, rig_addr, pac
     t_origin = [0]
     have_q = [False]
     warm_scu(s, hs)  # compile (or load) the kernel before 'ready'
+    from sdhs._kernel_cache import freeze_kernels
+
+    freeze_kernels()
     t0 = wait_go(wait_for_go)
     t0 += PHASE_NS
-    sleep_until_ns(t0 - 1_000_000)
+    sleep_until_ns(t0 - UNIT_SETUP_NS)
 
     def park(t, reason):
         if not st["parking"]:

@@ -68,6 +68,8 @@ def wait_for_monitor_client(url: str, timeout_s: float) -> bool:
 
 
 SUPERVISE_POLL_S = 0.05  #: the supervisor checks its units this often during a run
+GO_LEAD_NS = 200_000_000  #: 'go T0': tick 0 this long after the supervisor sends it
+UNIT_SETUP_NS = 50_000_000  #: a unit wakes this long before its tick 0 to set up its executive (OS tuning, memory lock)
 
 
 def host_steal_s() -> float | None:
@@ -84,13 +86,15 @@ def host_steal_s() -> float | None:
 def unit_executive(dt: float, n_ticks: int, lockstep: bool, t0_ns: int, rt_priority: int, health):
     """A unit's executive: ``afap`` in lockstep (the waits are in the step), else realtime with
     tick 0 at the absolute time ``t0_ns`` (the unit's phase) and, for ``rt_priority`` > 0,
-    SCHED_FIFO at that priority and /dev/cpu_dma_latency held at 0 (idle CPUs poll, so a unit
-    wakes with warm caches; what the OS refuses is reported in its summary); ``health``
+    SCHED_FIFO at that priority, /dev/cpu_dma_latency held at 0 (idle CPUs poll, so a unit
+    wakes with warm caches) and its memory locked as it is touched (mlockall with MCL_ONFAULT:
+    nothing the loop uses can be paged out); what the OS refuses is reported in its summary; ``health``
     (:class:`sdhs.units.health.UnitHealth`) reads its per-tick record."""
     from sdhs.realtime.executive import Executive, ExecutiveConfig
     from sdhs.realtime.os_tuning import OsTuning
 
-    tuning = OsTuning() if lockstep or rt_priority <= 0 else OsTuning(fifo_priority=int(rt_priority), cpu_dma_latency_us=0)
+    tuning = OsTuning() if lockstep or rt_priority <= 0 else OsTuning(fifo_priority=int(rt_priority), cpu_dma_latency_us=0,
+                                                                       mlockall=True, mlock_on_fault=True)
     cfg = ExecutiveConfig(period_ns=int(round(dt * 1e9)), pacing="afap" if lockstep else "realtime",
                           start_at_ns=None if lockstep else t0_ns, freeze_gc=False, os_tuning=tuning)
     ex = Executive(cfg, n_ticks)
@@ -282,7 +286,7 @@ def run_distributed(spec, out_dir: Path, pacing: str = "lockstep", faults: list[
             if monitor_wait_s > 0:
                 print(f"monitor: waiting up to {monitor_wait_s:g} s for a browser", flush=True)
                 wait_for_monitor_client(url, monitor_wait_s)
-        t0 = time.monotonic_ns() + 100_000_000
+        t0 = time.monotonic_ns() + GO_LEAD_NS
         for p in procs.values():
             p.stdin.write(f"go {t0}\n".encode())
             p.stdin.flush()
