@@ -18,7 +18,8 @@ A second floor, also measured in the same session, adds to that trivial step exa
 socket calls each unit makes per tick on loopback, with datagrams of the units' sizes and
 nothing else: the rig drains its command socket and sends a sample frame and a status, the
 DCU drains its sample socket and sends a location, the SCU drains its location and status
-sockets and sends a command, and each polls its publisher's socket for subscriptions. What
+sockets and sends a command, and each polls its publisher's socket for subscriptions every
+10 ms, as the units' publishers do. What
 the kernel charges for these calls (each send runs the receiver's side of the loopback too)
 is part of every unit's CPU time whatever the language of the rest of its tick.
 """
@@ -87,10 +88,11 @@ def step(k):
             out.sendto(data, addr)
         except OSError:
             pass
-    try:
-        pub.recv_into(buf)
-    except OSError:
-        pass
+    if k % 10 == 0:  # the publisher reads lease requests every 10 ms (sdhs.telemetry.stream)
+        try:
+            pub.recv_into(buf)
+        except OSError:
+            pass
 cfg = ExecutiveConfig(period_ns=1_000_000, pacing="realtime", start_at_ns=t0, freeze_gc=False,
                       os_tuning=OsTuning(fifo_priority=80, cpu_dma_latency_us=0))
 ex = Executive(cfg, n)
