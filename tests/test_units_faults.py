@@ -10,6 +10,7 @@ import sys
 
 import numpy as np
 import pytest
+from hil_runs import skip_if_host_stalled
 
 PY = sys.executable
 SHORT = ["--set", "hil.approach_time=0.8", "--set", "hil.cruise_time=0.2", "--pacing", "realtime"]
@@ -20,15 +21,6 @@ def _hil(out, *args):
     p = subprocess.run([PY, "-m", "sdhs", "hil", "paper", "--out", str(out), *SHORT, *args], capture_output=True,
                        timeout=RUN_TIMEOUT_S)
     return p, json.loads((out / "summary.json").read_text())
-
-
-def _skip_if_host_stalled(summary, t_inject):
-    """A loaded host (2 shared cores) can stall a unit for the watchdog's 20 periods before the
-    injection: that is a real fault, handled (the caller checks the limits first), but the
-    injected fault's own detection cannot be measured in that run."""
-    early = [f for f in summary["faults"] if f["t"] < t_inject - 1e-3 and "no valid" in f["reason"]]
-    if early:
-        pytest.skip(f"host stall before the injection: {early[0]}")
 
 
 def _limits_ok(summary):
@@ -50,7 +42,7 @@ def test_sensor_fault_freezes_dcu_and_parks(tmp_path, fault):
     p, s = _hil(tmp_path, "--duration", "1.2", "--fault", fault)
     assert p.returncode == 1
     _limits_ok(s)
-    _skip_if_host_stalled(s, 0.5)
+    skip_if_host_stalled(s, 0.5)
     dcu = [f for f in s["faults"] if f["source"] == "dcu"]
     assert dcu and ("NaN" in dcu[0]["reason"] or "saturated" in dcu[0]["reason"])
     assert 0.495 <= dcu[0]["t"] <= 0.505
@@ -64,7 +56,7 @@ def test_sensor_fault_freezes_dcu_and_parks(tmp_path, fault):
 def test_outage_trips_watchdog_and_parks(tmp_path):
     p, s = _hil(tmp_path, "--duration", "1.2", "--fault", "outage=0.2@0.4")
     _limits_ok(s)
-    _skip_if_host_stalled(s, 0.4)
+    skip_if_host_stalled(s, 0.4)
     scu = [f for f in s["faults"] if f["source"] == "scu"]
     assert scu and "location link" in scu[0]["reason"]
     # 20 missing periods after the outage began (+ a few for pacing)
@@ -81,7 +73,7 @@ def test_packet_loss_is_counted_and_survived(tmp_path):
     assert 60 <= lk["injected"]["dropped"] <= 180
     assert lk["lost"] >= lk["injected"]["dropped"] * 0.9
     _limits_ok(s)
-    _skip_if_host_stalled(s, 10.0)
+    skip_if_host_stalled(s, 10.0)
     # 10 % random loss never makes 20 consecutive periods: no fault, the docking goes on
     assert s["faults"] == []
     assert s["hil"]["triggered"]
@@ -127,7 +119,7 @@ def test_reorder_is_counted_late_and_survived(tmp_path):
     n = lk["injected"]["reordered"]
     assert 25 <= n <= 100, lk
     _limits_ok(s)
-    _skip_if_host_stalled(s, 10.0)  # a stall stops the run safely and the SCU early: the counts below need the whole run
+    skip_if_host_stalled(s, 10.0)  # a stall stops the run safely and the SCU early: the counts below need the whole run
     # each held-back location arrives after a newer one: dropped as late (a shorter stall can make
     # a few of them stale instead)
     assert n - 3 <= lk["late"] + lk["stale"] <= n + 3, lk
@@ -146,7 +138,7 @@ def test_end_to_end_delay_is_measured_and_alarms_above_the_assumed_delay(tmp_pat
     assert len(alarms) == 1 and alarms[0]["source"] == "rig" and alarms[0]["severity"] == 1, alarms
     assert "end-to-end delay" in alarms[0]["reason"] and "0.30 ms" in alarms[0]["reason"]
     # an alarm is not a fault: the run goes on
-    _skip_if_host_stalled(s, 10.0)
+    skip_if_host_stalled(s, 10.0)
     assert s["faults"] == [] and s["hil"]["triggered"]
     _limits_ok(s)
     # and the rig recorded the delay of every applied command

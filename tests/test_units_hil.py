@@ -14,6 +14,7 @@ import sys
 
 import numpy as np
 import pytest
+from hil_runs import skip_if_host_stalled
 
 PY = sys.executable
 SHORT = ["--set", "hil.approach_time=0.8", "--set", "hil.cruise_time=0.2"]
@@ -104,11 +105,7 @@ def test_realtime_paper_run_captures_and_completes(tmp_path):
     m = s["mechanism"]
     dist = s["distributed"]
     assert dist["platform"]["within_stroke"]
-    stalls = [f for f in s["faults"] if "no valid" in f["reason"] or "command_timeout" in f["reason"]]
-    if stalls and dist["exit_codes"] == {"rig": 0, "scu": 0, "dcu": 0}:
-        # a unit did not run for a watchdog's 20 periods (the 2-core VM's host stalls it now and
-        # then): the run stopped safely, which is right, but it cannot show the docking
-        pytest.skip(f"host stall: {stalls[0]}")
+    skip_if_host_stalled(s)
     assert s["faults"] == [], s["faults"]
     assert p.returncode == 0 and s["verdict"] == "ok", (s["verdict"], s["failure"])
     assert m["captured"] and m["final_phase"] == "aligned", m

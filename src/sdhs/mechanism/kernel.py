@@ -317,17 +317,12 @@ def mech_update(mtype, mp, md, aux, p_GB_G, R_GB, v_GB_G, w_GB_G, ws, t):
     """Discrete events after an accepted step at time t; returns 0 or an END_* code."""
     if mtype == MECH_PROBE_CONE:
         _probe_cone_refresh(mp, md, aux, p_GB_G, R_GB, v_GB_G, w_GB_G, ws)
-        return probe_cone_update(mp, md, aux, ws, t)
-    return _other_update(mtype, mp, md, aux, p_GB_G, R_GB, v_GB_G, w_GB_G, ws, t)
+    return mech_update_diag(mtype, mp, md, aux, p_GB_G, R_GB, v_GB_G, w_GB_G, ws, t)
 
 
 @njit(cache=True, _nrt=False)
 def mech_telemetry(mtype, mp, md, aux, p_GB_G, R_GB, v_GB_G, w_GB_G, ws, out_tel):
     """Mechanism-specific telemetry values (NTEL of them, unused ones 0)."""
     if mtype == MECH_PROBE_CONE:
-        for i in range(NTEL):
-            out_tel[i] = 0.0
         _probe_cone_refresh(mp, md, aux, p_GB_G, R_GB, v_GB_G, w_GB_G, ws)
-        probe_cone_telemetry(mp, md, aux, ws, out_tel)
-    else:
-        _other_telemetry(mtype, mp, md, aux, p_GB_G, R_GB, v_GB_G, w_GB_G, ws, out_tel)
+    mech_telemetry_diag(mtype, mp, md, aux, p_GB_G, R_GB, v_GB_G, w_GB_G, ws, out_tel)

@@ -46,6 +46,7 @@ def warm_dcu(s, hs) -> None:
     from sdhs.net import wire
     from sdhs.units import kernels as U
     from sdhs.units.rig import NSAMPLE, SAMPLE_SCHEMA, SOURCE_RIG
+    from sdhs.units.safety import ArrayDecoder, sample_message
 
     wc = O.Workspace()
     xc = np.zeros(L.NX)
@@ -56,8 +57,8 @@ def warm_dcu(s, hs) -> None:
                wc.kbuf, wc.xt, wc.ws, wc.wm, wc.mws, np.zeros(6), np.zeros(6))
     U.loop_power(s.bp, wc.ws, wcorr, np.zeros(12))
     b = np.zeros(P.frame_size(NSAMPLE), dtype=np.uint8)
-    n = wire.pack_frame(b, 0, 0, 0, SAMPLE_SCHEMA, SOURCE_RIG, np.zeros(NSAMPLE))
-    wire.decode_frame(b, n, SAMPLE_SCHEMA, SOURCE_RIG, np.zeros(wire.NHDR, dtype=np.int64), np.zeros(NSAMPLE))
+    wire.pack_frame(b, 0, 0, 0, SAMPLE_SCHEMA, SOURCE_RIG, np.zeros(NSAMPLE))
+    ArrayDecoder(wire.decode_frame, sample_message(NSAMPLE), (SAMPLE_SCHEMA, SOURCE_RIG))  # loads the decoder
     wire.pack_location(b, 0, 0, 0, 0, 0, np.zeros(6), np.zeros(6))
     O.fill_row(s.model, s.bp, EXTERNAL, s.mech.mp, s.mech.md0.copy(), xc, wcorr, 0.0, wc.kbuf, wc.xt, wc.ws, wc.wm, wc.mws,
                wc.xi, wc.out, np.zeros(O.NCOL))

@@ -132,6 +132,7 @@ def warm_rig(s, hs) -> None:
     from sdhs.mechanism.kernel import NTEL
     from sdhs.net import wire
     from sdhs.platform.leg_commands import location_to_leg_commands
+    from sdhs.units.safety import ArrayDecoder, CommandMessage
     from sdhs.platform.limits import NREP
     from sdhs.units import kernels as U
 
@@ -144,7 +145,7 @@ def warm_rig(s, hs) -> None:
                s.mech.mtype, s.mech.mp, md, aux, wsp.mws, rws, hs.sensor.sp, st.sss, st.rng, s.dt, st.w_meas)
     b = np.zeros(P.STATUS.size, dtype=np.uint8)
     wire.pack_status(b, 0, 0, 0, 0, 0, 0, rig[U.RIG_LEGS : U.RIG_LEGS + 6], rig[U.RIG_LEGDOT : U.RIG_LEGDOT + 6])
-    wire.decode_command(b, P.COMMAND.size, np.zeros(wire.NHDR, dtype=np.int64), np.zeros(12))
+    ArrayDecoder(wire.decode_command, CommandMessage)  # loads the decoder
     U.check_legs(legs, legs, 0.0, 1.0, -1.0)
     U.rig_row(np.zeros(len(rig_record_columns(s.mech))), 0, 0.0, 0, 0, 0, 0, True, s.mech.mtype, s.mech.mp, md, aux, rig,
               st.rig_p, rR, rws, wsp.mws, legs, np.zeros(NTEL))

@@ -144,9 +144,10 @@ class ArrayDecoder:
         self.reasons = REASONS
         kernel(np.zeros(1, dtype=np.uint8), 0, *self.args, self.hdr, self.scratch)  # load it now, not at the first datagram
 
-    def accept(self) -> ArrayMessage:
+    def accept(self, hdr: list) -> ArrayMessage:
+        """The message, loaded with the decoded header (``hdr``: ``self.hdr`` as a list) and values."""
         m = self.message
-        m.load(self.hdr.tolist())
+        m.load(hdr)
         m.values[:] = self.scratch
         return m
 
@@ -196,14 +197,15 @@ class LinkReceiver:
             if r:
                 self.tracker.rejected(dec.reasons[r])
                 return None
-            seq, t_send = int(dec.hdr[0]), int(dec.hdr[1])
+            hdr = dec.hdr.tolist()
+            seq, t_send = hdr[0], hdr[1]
         if self.stale_ns is not None and self.clock() - t_send > self.stale_ns:
             self.tracker.received += 1
             self.tracker.stale()
             return None
         if not self.tracker.accept(seq):
             return None
-        return m if dec is None else dec.accept()
+        return m if dec is None else dec.accept(hdr)
 
     def poll(self, max_packets: int = 64):
         """Drain up to max_packets without blocking; the newest valid message, or None. Updates the watchdog.
