@@ -1,11 +1,53 @@
-"""`sdhs run paper`: start-up vs simulation wall time, realtime factor, vs a scipy solve_ivp version.
+"""`sdhs run paper`: start-up vs simulation wall time, realtime factor, against scipy solve_ivp
+versions of the same hybrid model and job.
 
-The solve_ivp version integrates the same equations (the compiled wrench and dynamics kernel
-called from Python as its right-hand side, the mechanism's discrete events applied at each
-accepted step) with RK45 at rtol 1e-6 over the same span: it shows what an adaptive
-general-purpose integrator driven from Python costs on this stiff, event-rich problem. Its
-kernels are loaded (first calls) before its clock starts, as `sdhs run` loads its compiled loop
-before the clock of its steps; it is timed 5 times and the median taken.
+sdhs: `sdhs run paper` as a subprocess (12 s simulated, RK4 at 1 ms, the mechanism's update and a
+telemetry row at every step), timed 5 times, medians; its summary gives the start-up and the
+simulation proper (``wall_time_s``).
+
+The solve_ivp versions do the same job the way scipy is used for a hybrid model. scipy's RK45
+solver object is stepped adaptively with its dense output; for every grid time t_k = k dt inside
+an accepted step (sdhs applies the mechanism's update at each t_k and records a row there) the
+driver evaluates y(t_k), runs the update on it with its diagnostic evaluation, and records the
+base telemetry row at t_k. When the update changed the discrete state md (15 times in the paper
+case: contact onsets and ends, capture, latch closed, retraction start and end, the aligned
+check), the solver is restarted at t_k from y(t_k) with the new md, so that no step integrates
+across a change of md. Two right-hand sides, each timed 5 times (medians), from the solver's
+creation to the last row:
+
+* (a) "NumPy reference": ``rhs``, ``update`` and ``base_row`` of tests/reference_docking.py,
+  plain NumPy/SciPy: what someone writes with scipy without sdhs.
+* (b) "compiled kernels": two_body.deriv, kernel.mech_update (with its diagnostic evaluation)
+  and outputs.fill_row called from Python: the cost of the driver itself. The kernels are loaded
+  (first calls) before the clock, as `sdhs run` loads its loop before its clock.
+
+Accuracy, on the paper's Fig. 7 quantities p_AB_G_x, p_AB_G_y (m), phi_beta (rad), F_S_S_x (N):
+the largest absolute difference over the common 1 ms grid, 0-12 s, from two references:
+
+* "fine": `sdhs run paper` with RK6 at 0.25 ms (its events sampled every 0.25 ms);
+* "1 ms events": the same hybrid model (events sampled on the 1 ms grid) integrated by the
+  driver above with DOP853 at rtol 1e-12, atol 1e-14 and the compiled kernels.
+
+Against the fine reference every run that samples its events at 1 ms has the same error, that of
+the sampling (the retraction's start and stop, seen up to 2 ms later than at 0.25 ms, move
+F_S_S_x by about 260 N), whatever its integrator. The second reference measures the integration
+error. The paper case's first touch falls on a grid time in exact arithmetic (a 5 mm gap at
+0.1 m/s: 0.05 s), so round-off decides whether a run sees it at 0.05 s or at 0.051 s; that
+changes the recorded onset speed (the Hunt-Crossley damping's v0: 0.05 or 0.04998 m/s) and the
+run by about 5e-6 m in p_AB_G_x and 1.7 N in F_S_S_x. Both are solutions of the hybrid model. The
+1 ms-event solution is therefore computed at each of the tolerances 1e-12, 3e-12, 1e-11, 1e-13
+(atol 1e-2 rtol), which see the first touch at 0.05 s or at 0.051 s, and each run is compared with
+the first of them that sees it when the run does; the report gives how far those that see it at
+the same time are apart (their convergence: within about 3e-11 m and 1e-5 N) and every run's
+event times (the NumPy reference, with its own round-off, sees the first touch at 0.051 s). (The
+latch closing, 20 ms after the capture, is another such grid time; it moves only the "latched"
+time, not the retraction's start, and the runs by less than 1e-8 m.)
+
+RK45 at rtol 1e-8, atol 1e-12 (on the states in SI units) is as accurate as sdhs's RK4 at 1 ms:
+below it in all four quantities (measured: RK4 5.9e-7 m, 1.7e-8 m, 1.8e-8 rad, 0.017 N; RK45
+3.5e-9 m, 1.2e-9 m, 2.4e-9 rad, 5.7e-4 N). At rtol 1e-7 (atol 1e-11) it is up to 3x and at 1e-6
+(atol 1e-9) up to 10x less accurate than RK4. Its wall time hardly depends on rtol (with the
+compiled kernels 0.19 s at 1e-6, 0.22 s at 1e-8): the work at the 12000 grid times dominates.
 
 The --loop hil run is made once before the measured one, so that a cold compile cache (after an
 edit of the kernels) is not measured.
@@ -23,98 +65,332 @@ from pathlib import Path
 
 import numpy as np
 
+ROOT = Path(__file__).resolve().parents[1]
+REPEATS = 5
+RTOL, ATOL = 1e-8, 1e-12  #: RK45's tolerances: the accuracy of sdhs's RK4 at 1 ms (module docstring)
+MS_EVENTS_RTOL = (1e-12, 3e-12, 1e-11, 1e-13)  #: DOP853 tolerances tried for the 1 ms-event solution
+FIG7 = ("p_AB_G_x", "p_AB_G_y", "phi_beta", "F_S_S_x")
+FINE = ["--set", "run.integrator=rk6", "--set", "run.step=0.00025"]
 
-def _sdhs_run(extra=()):
+
+def _sdhs_run(extra=(), columns=()):
+    """(command wall time s, summary, {column: values} of the telemetry) of `sdhs run paper`."""
     sdhs = str(Path(sys.executable).parent / "sdhs")
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        subprocess.run([sdhs, "run", "paper", "--out", tmp, "-q", *extra], check=True, capture_output=True)
+        done = subprocess.run([sdhs, "run", "paper", "--out", tmp, "-q", *extra], capture_output=True, text=True)
+        if done.returncode != 0:
+            raise RuntimeError(f"sdhs run paper {' '.join(extra)} failed ({done.returncode}):\n{done.stderr[-3000:]}")
         wall = time.perf_counter() - t0
         s = json.loads((Path(tmp) / "summary.json").read_text())
-    return wall, s
+        tel = {}
+        if columns:
+            import pyarrow.parquet as pq
+
+            table = pq.read_table(Path(tmp) / "telemetry.parquet", columns=["t", *columns])
+            tel = {c: table.column(c).to_numpy() for c in ("t", *columns)}
+    return wall, s, tel
 
 
-def solve_ivp_version(duration: float) -> tuple[float, int, int]:
-    """(wall time s, accepted steps, right-hand side evaluations) of the solve_ivp version."""
-    from scipy.integrate import solve_ivp
+# ---- the solve_ivp versions ------------------------------------------------------------------
 
-    from sdhs import build_system, load_scenario
-    from sdhs.dynamics import layout as L
-    from sdhs.dynamics.outputs import Workspace
-    from sdhs.dynamics.two_body import M_RGB, W_PGB, W_VGB, W_WGB, deriv, relative_kinematics
-    from sdhs.mechanism.kernel import NAUX, mech_update
 
-    s = build_system(load_scenario("paper", [f"run.duration={duration}"]))
-    w = Workspace()
-    md = s.mech.md0.copy()
-    ext = np.zeros(6)
-    dx = np.zeros(L.NX)
+class ReferenceModel:
+    """(a): the plain NumPy/SciPy model of tests/reference_docking.py."""
 
-    nfev = [0]
+    def __init__(self, s):
+        if str(ROOT / "tests") not in sys.path:
+            sys.path.insert(0, str(ROOT / "tests"))
+        import reference_docking
 
-    def f(t, y):
-        nfev[0] += 1
-        deriv(s.model, s.bp, s.mech.mtype, s.mech.mp, md, y, ext, w.ws, w.wm, w.mws, dx)
-        return dx.copy()
+        self.R = reference_docking
+        self.ref = reference_docking.DockingRef.of(s)
+        self.md = s.mech.md0.copy()
 
-    def accept(t, y, md):
-        relative_kinematics(s.model, s.bp, y, w.ws, w.wm)
-        mech_update(s.mech.mtype, s.mech.mp, md, y[L.AUX : L.AUX + NAUX], w.ws[W_PGB : W_PGB + 3], w.wm[M_RGB],
-                    w.ws[W_VGB : W_VGB + 3], w.ws[W_WGB : W_WGB + 3], w.mws, t)
+    def rhs(self, t, y):
+        return self.R.rhs(y, self.md, self.ref)[0]
 
-    f(0.0, s.x0.copy())  # load the kernels (first calls) before the clock
-    accept(0.0, s.x0.copy(), md.copy())
-    nfev[0] = 0
-    steps = 0
+    def event(self, t, y):
+        """The update at t (md changed in place) and the row recorded after it: (end code, base row)."""
+        R, md = self.R, self.md
+        ev = R.rhs(y, md, self.ref)
+        before = md.copy()
+        code = R.update(y, md, t, self.ref, diag=ev[2])
+        if not np.array_equal(md, before):
+            ev = R.rhs(y, md, self.ref)
+        return code, R.base_row(y, md, t, self.ref, evaluated=ev)
+
+    def row(self, t, y):
+        return self.R.base_row(y, self.md, t, self.ref)
+
+
+class KernelModel:
+    """(b): sdhs's compiled kernels called from Python."""
+
+    def __init__(self, s):
+        from sdhs.dynamics import layout as L
+        from sdhs.dynamics import outputs as O
+        from sdhs.dynamics import two_body as TB
+        from sdhs.mechanism import kernel as K
+
+        self.s, self.L, self.O, self.TB, self.K = s, L, O, TB, K
+        self.md = s.mech.md0.copy()
+        self.w = O.Workspace()
+        self.ext = np.zeros(6)
+        self.full_row = np.zeros(O.NCOL)
+
+    def rhs(self, t, y):
+        s, w = self.s, self.w
+        dy = np.empty(self.L.NX)
+        self.TB.deriv(s.model, s.bp, s.mech.mtype, s.mech.mp, self.md, y, self.ext, w.ws, w.wm, w.mws, dy)
+        return dy
+
+    def event(self, t, y):
+        s, w, L, TB = self.s, self.w, self.L, self.TB
+        TB.relative_kinematics(s.model, s.bp, y, w.ws, w.wm)
+        code = self.K.mech_update(
+            s.mech.mtype, s.mech.mp, self.md, y[L.AUX : L.AUX + self.K.NAUX], w.ws[TB.W_PGB : TB.W_PGB + 3],
+            w.wm[TB.M_RGB], w.ws[TB.W_VGB : TB.W_VGB + 3], w.ws[TB.W_WGB : TB.W_WGB + 3], w.mws, t,
+        )  # fmt: skip
+        return code, self.row(t, y)
+
+    def row(self, t, y):
+        s, w = self.s, self.w
+        self.O.fill_row(s.model, s.bp, s.mech.mtype, s.mech.mp, self.md, y, self.ext, t, w.kbuf, w.xt, w.ws, w.wm,
+                        w.mws, w.xi, w.out, self.full_row)  # fmt: skip
+        return self.full_row[: self.O.NBASE]
+
+
+def drive(model, s, method, rtol, atol):
+    """The hybrid run with a scipy solver object (module docstring). Returns (wall time s, accepted
+    steps, the solver's rhs evaluations, restarts, base rows (n_steps + 1, NBASE), final md)."""
+    nfev = 0
+
+    def fun(t, y):
+        nonlocal nfev
+        nfev += 1
+        return model.rhs(t, y)
+
+    n, dt = s.n_steps, s.dt
+    t_end = n * dt
     t0 = time.perf_counter()
-    solver = solve_ivp.__globals__["METHODS"]["RK45"](f, 0.0, s.x0.copy(), duration, rtol=1e-6, atol=1e-9, max_step=0.01)
-    while solver.status == "running":
+    rows = [model.row(0.0, s.x0.copy()).copy()]
+    solver = method(fun, 0.0, s.x0.copy(), t_end, rtol=rtol, atol=atol)
+    steps = restarts = 0
+    k, code = 1, 0
+    while k <= n and code == 0:
         solver.step()
+        if solver.status == "failed":
+            raise RuntimeError(f"{method.__name__} failed at t = {solver.t}: {solver.message}")
         steps += 1
-        accept(solver.t, np.ascontiguousarray(solver.y), md)
-    return time.perf_counter() - t0, steps, nfev[0]
+        y_of = solver.dense_output()
+        while k <= n and k * dt <= solver.t:
+            t_k = k * dt
+            y_k = y_of(t_k)
+            before = model.md.copy()
+            code, row = model.event(t_k, y_k)
+            rows.append(row.copy())
+            k += 1
+            if code != 0:
+                break
+            if not np.array_equal(model.md, before):  # the rest of this step was integrated with the old md
+                solver = method(fun, t_k, y_k, t_end, rtol=rtol, atol=atol)
+                restarts += 1
+                break
+    return time.perf_counter() - t0, steps, nfev, restarts, np.array(rows), model.md
+
+
+def _load_kernels(s):
+    """First calls of the compiled kernels the driver uses (loads them from numba's cache)."""
+    m = KernelModel(s)
+    m.rhs(0.0, s.x0.copy())
+    m.event(s.dt, s.x0.copy())
+
+
+def _columns(rows):
+    from sdhs.dynamics.outputs import BASE_COLUMNS
+
+    return {c: rows[:, BASE_COLUMNS.index(c)] for c in ("t", *FIG7)}
+
+
+def _on_ms_grid(tel, step):
+    """The 1 ms grid rows (0..12 s) of a telemetry recorded every `step` s."""
+    every = int(round(1e-3 / step))
+    out = {c: v[::every] for c, v in tel.items()}
+    assert np.allclose(out["t"], 1e-3 * np.arange(len(out["t"])), atol=1e-9)
+    return out
+
+
+def _errors(run, ref):
+    """Largest |run - ref| over the common 1 ms grid, per Fig. 7 quantity."""
+    assert len(run["t"]) == len(ref["t"]) and np.allclose(run["t"], ref["t"], atol=1e-9)
+    return {c: float(np.abs(run[c] - ref[c]).max()) for c in FIG7}
+
+
+def _event_times(md):
+    """The grid times (s) of the mechanism's events in a final md (-1: not reached)."""
+    from sdhs.mechanism import probe_cone as PC
+
+    slots = {"contact": PC.MD_T_CONTACT, "capture": PC.MD_T_CAPTURE, "latched": PC.MD_T_CUSHION,
+             "retraction_start": PC.MD_T_RET0, "retraction_end": PC.MD_T_RET1, "aligned": PC.MD_T_ALIGNED}  # fmt: skip
+    return {k: round(float(md[i]), 6) for k, i in slots.items()}
+
+
+def _ms_event_solutions(system):
+    """{first-touch time: {"rtol", "events", "fig7", "spread"}}: the 1 ms-event solution at the first
+    tolerance of MS_EVENTS_RTOL that sees the first touch at that grid time; "spread": the largest
+    differences from it of the others that see it there (None if there is none)."""
+    from scipy.integrate import DOP853
+
+    sols = {}
+    for rtol in MS_EVENTS_RTOL:
+        _, _, _, _, rows, md = drive(KernelModel(system), system, DOP853, rtol, 1e-2 * rtol)
+        ev, fig7 = _event_times(md), _columns(rows)
+        sol = sols.setdefault(ev["contact"], {"rtol": rtol, "events": ev, "fig7": fig7, "spread": None})
+        if sol["fig7"] is not fig7:
+            e = _errors(fig7, sol["fig7"])
+            sol["spread"] = e if sol["spread"] is None else {c: max(e[c], sol["spread"][c]) for c in FIG7}
+    return sols
+
+
+def solve_ivp_version(model_class, s, repeats):
+    """Median wall time, the counts and the results of `repeats` runs of the driver with RK45 at (RTOL, ATOL)."""
+    from scipy.integrate import RK45
+
+    runs = [drive(model_class(s), s, RK45, RTOL, ATOL) for _ in range(repeats)]
+    _, steps, nfev, restarts, rows, md = runs[0]  # the runs are the same but for their wall times
+    return {
+        "wall_s": statistics.median(r[0] for r in runs),
+        "walls_s": [r[0] for r in runs],
+        "steps": steps,
+        "rhs_evals": nfev,
+        "restarts": restarts,
+        "events": _event_times(md),
+        "fig7": _columns(rows),
+    }
 
 
 def run() -> dict:
+    from sdhs import build_system, load_scenario
+
     _sdhs_run()  # warm the compile cache
     walls, sims, startups = [], [], []
-    for _ in range(5):
-        wall, s = _sdhs_run()
+    for _ in range(REPEATS):
+        wall, s, tel = _sdhs_run(columns=FIG7)
         walls.append(wall)
         sims.append(s["wall_time_s"])
         startups.append(s["startup_s"])
     sim = statistics.median(sims)
     dur = s["duration_s"]
-    ivps = [solve_ivp_version(dur) for _ in range(5)]
-    ivp = statistics.median(v[0] for v in ivps)
+    pt = s["mechanism"]["phase_times"]
+    ours = _on_ms_grid(tel, s["step_s"])
+    ours_events = {k: round(float(pt[name]), 6) for k, name in (
+        ("contact", "contact"), ("capture", "captured"), ("latched", "cushioning_aligning"),
+        ("retraction_start", "retraction_start"), ("retraction_end", "retraction_end"), ("aligned", "aligned"),
+    )}  # fmt: skip
+    _, s_fine, tel_fine = _sdhs_run(FINE, FIG7)
+    fine = _on_ms_grid(tel_fine, s_fine["step_s"])
+
+    system = build_system(load_scenario("paper"))
+    assert system.n_steps == s["steps"] and system.dt == s["step_s"]
+    _load_kernels(system)
+    ms_events = _ms_event_solutions(system)
+
+    def accuracy(fig7, events):
+        out = {"fine": _errors(fig7, fine), "1ms_events": None, "1ms_events_rtol": None}
+        sol = ms_events.get(events["contact"])
+        if sol is not None:
+            out["1ms_events"], out["1ms_events_rtol"] = _errors(fig7, sol["fig7"]), sol["rtol"]
+        return out
+
+    ivp = {}
+    for name, model_class in (("compiled", KernelModel), ("numpy", ReferenceModel)):
+        v = solve_ivp_version(model_class, system, REPEATS)
+        v["error"] = accuracy(v.pop("fig7"), v["events"])
+        v["over_ours"] = v["wall_s"] / sim
+        ivp[name] = v
+
     _sdhs_run(["--loop", "hil"])  # warm its compile cache
-    _, h = _sdhs_run(["--loop", "hil"])
+    _, h, _ = _sdhs_run(["--loop", "hil"])
     return {
+        "repeats": REPEATS,
         "duration_s": dur,
         "command_wall_s": statistics.median(walls),
         "startup_s": statistics.median(startups),
         "simulation_wall_s": sim,
         "realtime_factor": dur / sim,
         "us_per_step": 1e6 * sim / s["steps"],
-        "solve_ivp_wall_s": ivp,
-        "solve_ivp_over_ours": ivp / sim,
-        "solve_ivp_steps": ivps[0][1],
-        "solve_ivp_rhs_evals": ivps[0][2],
         "steps": s["steps"],
+        "rhs_evals": 4 * s["steps"],
+        "events": ours_events,
+        "error": accuracy(ours, ours_events),
+        "solve_ivp_rtol": RTOL,
+        "solve_ivp_atol": ATOL,
+        "solve_ivp": ivp,
+        "ms_event_solutions": {str(c): {k: v for k, v in sol.items() if k != "fig7"} for c, sol in ms_events.items()},
         "hil_realtime_factor": h["realtime_factor"],
         "hil_us_per_step": h["us_per_step"],
     }
 
 
+NAMES = {"numpy": "solve_ivp, NumPy reference", "compiled": "solve_ivp, compiled kernels"}
+
+
 def report(r: dict) -> str:
-    return "\n".join([
-        f"sdhs run paper ({r['duration_s']:g} s simulated), medians of 5",
-        f"  whole command          {r['command_wall_s']:8.3f} s  (start-up {r['startup_s']:.3f} s, report and files the rest)",
-        f"  simulation proper      {r['simulation_wall_s']:8.3f} s  = {r['realtime_factor']:.0f}x realtime, {r['us_per_step']:.2f} us/step",
-        f"  scipy solve_ivp RK45   {r['solve_ivp_wall_s']:8.3f} s  ratio {r['solve_ivp_over_ours']:.1f}x  (median of 5; "
-        f"{r['solve_ivp_steps']} steps, {r['solve_ivp_rhs_evals']} wrench evaluations against {r['steps']} and {4 * r['steps']})",
+    n = r["repeats"]
+
+    def err(e):
+        return " ".join(f"{e[c]:9.2e}" for c in FIG7)
+
+    def events(ev):
+        return ", ".join(f"{k} {v:g}" for k, v in ev.items())
+
+    lines = [
+        f"sdhs run paper ({r['duration_s']:g} s simulated), medians of {n}",
+        f"  whole command          {r['command_wall_s']:8.3f} s  (start-up {r['startup_s']:.3f} s, "
+        "report and files the rest)",
+        f"  simulation proper      {r['simulation_wall_s']:8.3f} s  = {r['realtime_factor']:.0f}x realtime, "
+        f"{r['us_per_step']:.2f} us/step",
         f"  --loop hil             {r['hil_realtime_factor']:.0f}x realtime, {r['hil_us_per_step']:.2f} us/step",
-    ])
+        "",
+        f"the same hybrid job with scipy: RK45 solver object (rtol {r['solve_ivp_rtol']:g}, "
+        f"atol {r['solve_ivp_atol']:g}), its dense output at each 1 ms grid time,",
+        "the mechanism's update (with its evaluation) and the base telemetry row there, a restart where the update"
+        f" changed md; wall time median of {n}",
+        f"  {'':28s}{'wall s':>8s} {'/ sdhs':>7s} {'steps':>6s} {'rhs evals':>9s} {'restarts':>8s}",
+        f"  {'sdhs RK4 1 ms (simulation)':28s}{r['simulation_wall_s']:8.3f} {1.0:6.1f}x {r['steps']:6d} "
+        f"{r['rhs_evals']:9d} {'-':>8s}",
+    ]
+    for key in ("numpy", "compiled"):
+        v = r["solve_ivp"][key]
+        lines.append(f"  {NAMES[key]:28s}{v['wall_s']:8.3f} {v['over_ours']:6.1f}x {v['steps']:6d} {v['rhs_evals']:9d} "
+                     f"{v['restarts']:8d}")  # fmt: skip
+    lines += [
+        "  (rhs evals: the integrator's. The solve_ivp versions evaluate the model again at each of the 12000 grid"
+        " times, for the update and the row)",
+        "",
+        "accuracy: largest |difference| over the 1 ms grid, 0-12 s, from the fine reference (sdhs RK6 at 0.25 ms)"
+        " and from the 1 ms-event solution (DOP853) that sees the first touch when the run does",
+        f"  {'':28s}{'from':16s}" + " ".join(f"{c:>9s}" for c in FIG7),
+    ]
+    runs = [("sdhs RK4 1 ms", r["error"], r["events"])]
+    runs += [(NAMES[k], r["solve_ivp"][k]["error"], r["solve_ivp"][k]["events"]) for k in ("numpy", "compiled")]
+    for label, e, ev in runs:
+        lines.append(f"  {label:28s}{'fine':16s}{err(e['fine'])}")
+        if e["1ms_events"] is None:
+            lines.append(f"  {'':28s}(no 1 ms-event solution sees the first touch at {ev['contact']:g} s)")
+        else:
+            lines.append(f"  {'':28s}{'1 ms, rtol %g' % e['1ms_events_rtol']:16s}{err(e['1ms_events'])}")
+    for contact, sol in r["ms_event_solutions"].items():
+        if sol["spread"] is not None:
+            lines.append(f"  (the 1 ms-event solutions that see the first touch at {contact} s agree within"
+                         f" {err(sol['spread']).strip()})")  # fmt: skip
+    lines += ["event times (s):", f"  {'sdhs RK4 1 ms':28s}{events(r['events'])}"]
+    for key in ("numpy", "compiled"):
+        lines.append(f"  {NAMES[key]:28s}{events(r['solve_ivp'][key]['events'])}")
+    for sol in r["ms_event_solutions"].values():
+        lines.append(f"  {'1 ms-event, rtol %g' % sol['rtol']:28s}{events(sol['events'])}")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

@@ -1,10 +1,13 @@
-"""The ideal loop's shared evaluations against the loop written out plainly, to the bit.
+"""The ideal loop's shared evaluations against the loop written out plainly.
 
-The compiled loop (sdhs.loops.ideal.simulate) evaluates each accepted state once and takes from
-that one evaluation the mechanism's events, the telemetry row and the next step's first RK stage;
-its integrator stages run on a scalar path (two_body.deriv_stage). Neither may change a number:
-the reference below evaluates f (every RK stage through the general deriv), the events and the
-row separately.
+The compiled loop (sdhs.loops.ideal.simulate, record_rows) evaluates each accepted state once
+and takes from that one evaluation the mechanism's events and the next step's first RK stage;
+its integrator stages run on a scalar path (two_body.deriv_stage) compiled with fused
+multiply-add and reassociation (sdhs.math.fp.FAST); its rows are written from the logged
+states on a second thread. None of it may change the run beyond the last bits: the reference
+below evaluates f (every RK stage through the general deriv, compiled without those flags), the
+events and the row separately, on one thread. The discrete behaviour (phases, event times) must
+be the same to the step, every number the same to 1e-10 of its column's scale.
 """
 
 import numpy as np
@@ -69,14 +72,36 @@ def paper_to_alignment():
     return s, run_ideal(s), separate_evaluations(s)
 
 
+REL = 1e-10  #: of a column's scale; the two computations differ in rounding only (about 3e-13 seen)
+
+
+def column_scales(s, rows):
+    """Each column's largest magnitude over the run; for the total momentum (zero up to rounding)
+    the bodies' momentum magnitude, and that times 1 m for the angular momentum."""
+    scale = np.abs(rows).max(axis=0)
+    v = rows[:, 1 + L.XA_V : 1 + L.XA_V + 3], rows[:, 1 + L.XB_V : 1 + L.XB_V + 3]
+    p = float((s.bp[L.M_A] * np.linalg.norm(v[0], axis=1) + s.bp[L.M_B] * np.linalg.norm(v[1], axis=1)).max())
+    scale[O.C_PN : O.C_PN + 3] = np.maximum(scale[O.C_PN : O.C_PN + 3], p)
+    scale[O.C_PN + 3 : O.C_PN + 6] = np.maximum(scale[O.C_PN + 3 : O.C_PN + 6], p * 1.0)
+    return np.maximum(scale, 1e-300)
+
+
 def test_compiled_loop_equals_separate_evaluations(paper_to_alignment):
     s, r, (rows, tel, _, _, x, md) = paper_to_alignment
     assert r.extra["md"][PC.MD_LATCHED] == 1.0  # the run covers the contacts and the capture
     assert r.data.shape == rows.shape
-    assert np.array_equal(r.data, rows)  # every column of every row, to the bit
-    assert np.array_equal(r.extra["x"], x) and np.array_equal(r.extra["md"], md)
-    # the mechanism's telemetry from the shared evaluation equals its own evaluation's
-    assert np.array_equal(r.data[1:, O.C_TEL : O.C_TEL + NTEL], tel)
+    ph = r.columns.index("phase")
+    assert np.array_equal(r.data[:, ph], rows[:, ph])  # the same phase at every step
+    times = list(PC.MD_TIMES) + [PC.MD_PHASE, PC.MD_LATCHED, PC.MD_RETRACTING, PC.MD_RETDONE, PC.MD_END]
+    assert np.array_equal(r.extra["md"][times], md[times])  # the events at the same steps
+    scale = column_scales(s, rows)
+    err = np.abs(r.data - rows) / scale
+    worst = int(err.max(axis=0).argmax())
+    assert err.max() <= REL, f"{r.columns[worst]}: {err.max():.2e} of its scale"
+    assert np.allclose(r.extra["x"], x, rtol=REL, atol=REL * np.abs(x).max())
+    assert np.allclose(r.extra["md"], md, rtol=REL, atol=0.0)
+    # the mechanism's telemetry from the shared evaluation against its own evaluation's
+    assert (np.abs(r.data[1:, O.C_TEL : O.C_TEL + NTEL] - tel) <= REL * scale[O.C_TEL : O.C_TEL + NTEL]).all()
 
 
 @pytest.mark.parametrize("probe_on_b", [True, False])
@@ -89,9 +114,41 @@ def test_stage_path_equals_deriv(paper_to_alignment, probe_on_b):
     mp[PC.P_ON_B] = 1.0 if probe_on_b else 0.0
     w = O.Workspace()
     ext = np.zeros(6)
-    d_ref, d_fast = np.zeros(L.NX), np.zeros(L.NX)
-    for x, md in zip(xs[::7], mds[::7]):
-        u_ref = deriv(s.model, s.bp, s.mech.mtype, mp, md, x, ext, w.ws, w.wm, w.mws, d_ref)
-        u_fast = deriv_stage(s.model, s.bp, s.mech.mtype, mp, md, x, ext, w.ws, w.wm, w.mws, d_fast)
-        assert u_fast == u_ref
-        assert np.array_equal(d_fast, d_ref)
+    states = list(zip(xs[::7], mds[::7]))
+    d_ref, d_fast = np.zeros((len(states), L.NX)), np.zeros((len(states), L.NX))
+    u_ref, u_fast = np.zeros(len(states)), np.zeros(len(states))
+    for i, (x, md) in enumerate(states):
+        u_ref[i] = deriv(s.model, s.bp, s.mech.mtype, mp, md, x, ext, w.ws, w.wm, w.mws, d_ref[i])
+        u_fast[i] = deriv_stage(s.model, s.bp, s.mech.mtype, mp, md, x, ext, w.ws, w.wm, w.mws, d_fast[i])
+    scale = np.maximum(np.abs(d_ref).max(axis=0), 1e-300)  # per state component over the run
+    assert (np.abs(d_fast - d_ref) <= 1e-11 * scale).all()
+    assert np.allclose(u_fast, u_ref, rtol=1e-11, atol=1e-11 * np.abs(u_ref).max())
+    assert np.abs(d_ref[:, : L.NBODY]).max(axis=0).min() > 0.0  # every body rate takes part
+
+
+@pytest.mark.parametrize(
+    "sets",
+    [
+        ["run.duration=2.5"],  # several chunks, the short last one
+        ["run.duration=2.5", "run.record_every=3"],
+        ["initial.relative.approach_velocity=[0.35,0,0]", "run.record_every=3"],  # ends at step 527 (out of stroke)
+    ],
+)
+def test_rows_on_a_second_thread_equal_rows_between_chunks(monkeypatch, sets):
+    """run_ideal writes each chunk's rows on a second thread while the next chunk runs (with two
+    CPUs, as here); without, between the chunks. The same kernels on the same logs: the same rows
+    to the bit, also when the run ends between two recorded steps."""
+    from sdhs import runner
+
+    assert runner.cpu_split() is not None  # the machine has two CPUs: the threaded path is taken
+    s = build_system(load_scenario("paper", sets))
+    threaded = run_ideal(s)
+    monkeypatch.setattr(runner, "cpu_split", lambda: None)
+    single = run_ideal(s)
+    assert (threaded.steps, threaded.end_code) == (single.steps, single.end_code)
+    assert threaded.data.shape == single.data.shape
+    assert np.array_equal(threaded.data, single.data)
+    re = s.scenario.run.record_every
+    last = threaded.steps if threaded.end_code != 0 else threaded.steps // re * re  # a run's end is recorded
+    assert threaded.data[-1, 0] == pytest.approx(last * s.dt)
+    assert np.all(np.diff(threaded.data[:, 0]) > 0)  # no row left empty

@@ -52,10 +52,11 @@ def execute(spec: Scenario, out_dir: Path, t_start: float | None = None, quiet: 
     from sdhs.system import build_system
 
     system = build_system(spec)
+    prepared = None
     if spec.run.loop != "hil":
-        from sdhs.runner import load_kernels
+        from sdhs.runner import prepare_ideal
 
-        load_kernels(system)  # start-up: the compiled loop loaded before the clock of the steps
+        prepared = prepare_ideal(system)  # start-up: kernels loaded, buffers mapped, row thread started
     progress = _Progress(quiet)
     t_sim0 = time.perf_counter()
     try:
@@ -64,7 +65,7 @@ def execute(spec: Scenario, out_dir: Path, t_start: float | None = None, quiet: 
 
             result = run_hil(system, progress)
         else:
-            result = run_ideal(system, progress)
+            result = run_ideal(system, progress, prepared)
     finally:
         progress.close()
     startup = (t_sim0 - t_start) if t_start is not None else None

@@ -24,6 +24,7 @@ from __future__ import annotations
 from numba import njit
 
 from sdhs.dynamics import layout as L
+from sdhs.math.fp import FAST
 from sdhs.dynamics.two_body import deriv, deriv_stage, normalize_state
 
 NSTAGE_MAX = 7
@@ -94,7 +95,7 @@ def integrate_step(model, integ, bp, mtype, mp, md, x, ext, dt, kbuf, xt, ws, wm
     integrate_step_k1(model, integ, bp, mtype, mp, md, x, ext, dt, kbuf, xt, ws, wm, mws)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, fastmath=FAST)
 def integrate_step_k1(model, integ, bp, mtype, mp, md, x, ext, dt, kbuf, xt, ws, wm, mws):
     """:func:`integrate_step` with the first stage f(x) already in kbuf[0].
 

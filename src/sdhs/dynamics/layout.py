@@ -10,6 +10,7 @@ Body parameters ``bp`` (float64, length :data:`NBP`)::
     P_AG_G              = R_GA P_AG_A
     P_BP_B              plate centre P on B, in B (the platform carries B's mechanism half)
     P_BS_B, R_BS        sensor origin and orientation on B
+    G_IS_A              1.0 if R_AG is the identity (G's axes are A's), else 0.0
 
 State ``x`` (float64, length :data:`NX`): :data:`NBODY` body entries, then the mechanism's
 ``aux`` (continuous states and dissipation integrals, see :mod:`sdhs.mechanism.kernel`).
@@ -50,7 +51,8 @@ P_AG_G = 50
 P_BP_B = 53
 P_BS_B = 56
 R_BS = 59
-NBP = 68
+G_IS_A = 68
+NBP = 69
 
 # ---- exact state
 XA_P, XA_V, XA_Q, XA_W = 0, 3, 6, 10

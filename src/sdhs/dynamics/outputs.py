@@ -80,8 +80,13 @@ class Workspace:
         self.xi = np.zeros(L.NBODY)
         self.out = np.zeros(16)
 
-    def args(self):
-        return self.kbuf, self.xt, self.ws, self.wm, self.mws, self.xi, self.out
+    def stepping(self):
+        """The scratch of sdhs.loops.ideal.simulate."""
+        return self.kbuf, self.xt, self.ws, self.wm, self.mws
+
+    def recording(self):
+        """The scratch of sdhs.loops.ideal.record_rows."""
+        return self.ws, self.wm, self.mws, self.xi, self.out
 
 
 @njit(cache=True, _nrt=False)

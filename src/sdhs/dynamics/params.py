@@ -78,6 +78,7 @@ def body_params(active: SpacecraftParams, passive: SpacecraftParams, geom: BodyG
     R_AG = quat_to_R_new(np.asarray(geom.q_AG, float) / np.linalg.norm(geom.q_AG))
     bp[L.P_AG_A : L.P_AG_A + 3] = geom.p_AG_A
     bp[L.R_AG : L.R_AG + 9] = R_AG.ravel()
+    bp[L.G_IS_A] = 1.0 if np.array_equal(R_AG, np.eye(3)) else 0.0
     bp[L.P_AG_G : L.P_AG_G + 3] = R_AG.T @ np.asarray(geom.p_AG_A, float)
     bp[L.P_BP_B : L.P_BP_B + 3] = geom.p_BP_B
     bp[L.P_BS_B : L.P_BS_B + 3] = geom.p_BS_B

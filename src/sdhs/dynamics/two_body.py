@@ -32,6 +32,7 @@ import math
 from numba import njit
 
 from sdhs.dynamics import layout as L
+from sdhs.math.fp import FAST
 from sdhs.math.rotations import R_to_quat, quat_normalize
 from sdhs.mechanism.kernel import MECH_PROBE_CONE, NAUX, mech_diagnostics, mech_eval, probe_cone_wrench_terms
 
@@ -100,12 +101,16 @@ def _exact_kinematics(bp, x):
     B = _q2r_terms(x, L.XB_Q)
     ra = L.R_AG
     G = (bp[ra], bp[ra + 1], bp[ra + 2], bp[ra + 3], bp[ra + 4], bp[ra + 5], bp[ra + 6], bp[ra + 7], bp[ra + 8])
-    # R_NG = R_NA R_AG
-    N = (
-        A[0] * G[0] + A[1] * G[3] + A[2] * G[6], A[0] * G[1] + A[1] * G[4] + A[2] * G[7], A[0] * G[2] + A[1] * G[5] + A[2] * G[8],
-        A[3] * G[0] + A[4] * G[3] + A[5] * G[6], A[3] * G[1] + A[4] * G[4] + A[5] * G[7], A[3] * G[2] + A[4] * G[5] + A[5] * G[8],
-        A[6] * G[0] + A[7] * G[3] + A[8] * G[6], A[6] * G[1] + A[7] * G[4] + A[8] * G[7], A[6] * G[2] + A[7] * G[5] + A[8] * G[8],
-    )  # fmt: skip
+    g_is_a = bp[L.G_IS_A] > 0.0
+    # R_NG = R_NA R_AG (with R_AG = I the product is R_NA, to the bit: a 1 + b 0 + c 0 = a)
+    if g_is_a:
+        N = A
+    else:
+        N = (
+            A[0] * G[0] + A[1] * G[3] + A[2] * G[6], A[0] * G[1] + A[1] * G[4] + A[2] * G[7], A[0] * G[2] + A[1] * G[5] + A[2] * G[8],
+            A[3] * G[0] + A[4] * G[3] + A[5] * G[6], A[3] * G[1] + A[4] * G[4] + A[5] * G[7], A[3] * G[2] + A[4] * G[5] + A[5] * G[8],
+            A[6] * G[0] + A[7] * G[3] + A[8] * G[6], A[6] * G[1] + A[7] * G[4] + A[8] * G[7], A[6] * G[2] + A[7] * G[5] + A[8] * G[8],
+        )  # fmt: skip
     # R_GB = R_NG^T R_NB
     R = (
         N[0] * B[0] + N[3] * B[3] + N[6] * B[6], N[0] * B[1] + N[3] * B[4] + N[6] * B[7], N[0] * B[2] + N[3] * B[5] + N[6] * B[8],
@@ -119,9 +124,12 @@ def _exact_kinematics(bp, x):
     T0 = (N[0] * dvx + N[3] * dvy + N[6] * dvz, N[1] * dvx + N[4] * dvy + N[7] * dvz, N[2] * dvx + N[5] * dvy + N[8] * dvz)
     # w_NA_G = R_GA w_NA_A (G is fixed to A)
     wa0, wa1, wa2 = x[L.XA_W], x[L.XA_W + 1], x[L.XA_W + 2]
-    wx = G[0] * wa0 + G[3] * wa1 + G[6] * wa2
-    wy = G[1] * wa0 + G[4] * wa1 + G[7] * wa2
-    wz = G[2] * wa0 + G[5] * wa1 + G[8] * wa2
+    if g_is_a:
+        wx, wy, wz = wa0, wa1, wa2
+    else:
+        wx = G[0] * wa0 + G[3] * wa1 + G[6] * wa2
+        wy = G[1] * wa0 + G[4] * wa1 + G[7] * wa2
+        wz = G[2] * wa0 + G[5] * wa1 + G[8] * wa2
     # rate of p_AB_G seen in G: R_GN v_AB_N - w_NA_G x p_AB_G
     V = (T0[0] - (wy * P[2] - wz * P[1]), T0[1] - (wz * P[0] - wx * P[2]), T0[2] - (wx * P[1] - wy * P[0]))
     # w_GB_G = R_GB w_NB_B - w_NA_G (the paper's eq. 12, expressed in G)
@@ -420,7 +428,7 @@ def deriv(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx):
 # would cost compile time (numba's inlining is slow) for no gain outside this case.
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, fastmath=FAST)
 def deriv_diag(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx):
     """:func:`deriv` (the same dx and stored energy, to the bit) that also leaves the mechanism's
     diagnostics in mws (:func:`sdhs.mechanism.kernel.mech_diagnostics`), for the mechanism's
@@ -455,7 +463,7 @@ def deriv_stage(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx):
     return deriv(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, fastmath=FAST)
 def _exact_probe_cone_stage(bp, mp, md, x, mws, dx):
     """dx and the stored energy of the exact model with the probe/cone, on scalars, nothing else
     written (mws is the mechanism's scratch)."""
@@ -478,11 +486,14 @@ def _body_wrenches(bp, N, R, P, F, M):
     mAz = -M[2] - (px * Fy - py * Fx)
     # to A's frame: M_A_A = R_AG M_A_G
     ra = L.R_AG
-    MA = (
-        bp[ra + 0] * mAx + bp[ra + 1] * mAy + bp[ra + 2] * mAz,
-        bp[ra + 3] * mAx + bp[ra + 4] * mAy + bp[ra + 5] * mAz,
-        bp[ra + 6] * mAx + bp[ra + 7] * mAy + bp[ra + 8] * mAz,
-    )
+    if bp[L.G_IS_A] > 0.0:
+        MA = (mAx, mAy, mAz)
+    else:
+        MA = (
+            bp[ra + 0] * mAx + bp[ra + 1] * mAy + bp[ra + 2] * mAz,
+            bp[ra + 3] * mAx + bp[ra + 4] * mAy + bp[ra + 5] * mAz,
+            bp[ra + 6] * mAx + bp[ra + 7] * mAy + bp[ra + 8] * mAz,
+        )
     # B's moment in B: R_BG M_B_G
     MB = (
         R[0] * M[0] + R[3] * M[1] + R[6] * M[2],

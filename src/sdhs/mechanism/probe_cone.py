@@ -58,6 +58,7 @@ import math
 
 from numba import njit
 
+from sdhs.math.fp import FAST
 from sdhs.mechanism import contact_laws as CL
 from sdhs.mechanism.slots import (
     END_ALIGNED,
@@ -357,7 +358,7 @@ def rod_may_touch_rim(mp, b0, b1, b2, u0, u1, u2):
     return may
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, fastmath=FAST)
 def probe_cone_terms(mp, md, aux, px, py, pz, R0, R1, R2, R3, R4, R5, R6, R7, R8, vx, vy, vz, wx, wy, wz,
                      ws, da, do, diag):
     """The probe/cone wrench from Q's pose and twist relative to C given as scalars.

@@ -1,0 +1,453 @@
+"""The compiled docking kernels against the plain NumPy reference of tests/reference_docking.py.
+
+The paper scenario is stepped in Python with the compiled kernels the way the run loop steps it
+(classical RK4 through two_body.deriv at 1 ms, then kernel.mech_update on the accepted state)
+up to 7 s: free flight, the first touch, the tip on the cone and in the bore, the pawls, the
+capture, the latch closing, cushioning, the retraction's start and end, and the aligned state.
+At a few hundred of its states the reference must give what the kernels give:
+
+* ``rhs`` = ``deriv``: every component of dx (bodies, aux rates, dissipation rates) and the
+  stored energy, with the discrete state the step reached the state with and with the one the
+  update left;
+* ``update`` = ``mech_update``: the same md (flags, phases and times exactly; onset speeds and
+  the capture point to 1e-9) and the same end code;
+* ``base_row`` = ``fill_row``'s base columns.
+
+Tolerance: |reference - kernels| <= 1e-9 (|kernels| + scale), scale the component's largest
+magnitude over the compared states (for the total momenta, zero up to round-off, the bodies'
+momenta): far below anything a sign, a frame or a missing term changes, and over 100x above the
+two codes' round-off (they order their arithmetic differently; the largest difference measured
+is 9e-12 of a scale, in the rotated frames).
+
+The paper case never puts the rod on the mouth rim, the tip on the flange, the throat or the
+bottom, the buffer on its stops, and never fails; constructed states add those. The paper's
+frames are aligned (R_AG = R_BS = I), so every state is checked again with G and the sensor
+frame rotated: the same physical configuration, so the kernels' dx must not change either.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+import reference_docking as R
+from sdhs import build_system, load_scenario
+from sdhs.dynamics import layout as L
+from sdhs.dynamics import outputs as O
+from sdhs.dynamics.two_body import M_RGB, W_PGB, W_VGB, W_WGB, deriv, normalize_state, relative_kinematics
+from sdhs.mechanism import probe_cone as PC
+from sdhs.mechanism.kernel import NAUX, NXM, WS_DIAG, mech_update
+from sdhs.mechanism.slots import END_ALIGNED, END_BOUNCED_OFF, END_ESCAPED, END_NO_CAPTURE, END_NONE, END_OUT_OF_STROKE
+
+RTOL = 1e-9
+DURATION = 7.0  #: s: past the aligned state (6.58 s)
+EXT = np.zeros(6)
+NDIAG = 32  #: the probe/cone's diagnostics, ws[WS_DIAG : WS_DIAG + NDIAG] (probe_cone.G_*)
+
+STATE_NAMES = (
+    O.BASE_COLUMNS[1 : 1 + L.NBODY]
+    + ["s", "d1", "d2", "lam", "r"] + [f"aux_{i}" for i in range(5, NXM)]
+    + [f"E_diss_{n}" for n in PC.DISS_NAMES] + [f"diss_{i}" for i in range(len(PC.DISS_NAMES), NAUX - NXM)]
+)  # fmt: skip
+RATE_NAMES = [f"d/dt {n}" for n in STATE_NAMES] + ["stored energy"]
+
+
+def rotated_frames_scenario():
+    """The paper scenario with its static frame G and its sensor frame S turned (the same bodies and mechanism)."""
+    q_AG = Rotation.from_rotvec([0.3, -0.5, 0.7]).as_quat(scalar_first=True).tolist()
+    q_BS = Rotation.from_rotvec([-0.4, 0.2, 0.9]).as_quat(scalar_first=True).tolist()
+    return load_scenario("paper", [f"run.duration={DURATION}", f"active.static_frame.q_AG={q_AG}",
+                                   f"passive.sensor.q_BS={q_BS}"])  # fmt: skip
+
+
+class Kernels:
+    """The compiled kernels of a System, one state at a time; ``mp`` replaces its mechanism constants."""
+
+    def __init__(self, s, mp=None):
+        self.s = s
+        self.mp = s.mech.mp if mp is None else mp
+        self.w = O.Workspace()
+
+    def deriv(self, x, md, dx=None):
+        s, w = self.s, self.w
+        dx = np.zeros(L.NX) if dx is None else dx
+        u = deriv(s.model, s.bp, s.mech.mtype, self.mp, md, x, EXT, w.ws, w.wm, w.mws, dx)
+        return dx, u
+
+    def rates(self, xs, mds):
+        """(n, NX + 1): dx and the stored energy of each (x, md)."""
+        return np.array([np.r_[self.deriv(x, md)] for x, md in zip(xs, mds)])
+
+    def update(self, x, md, t):
+        """mech_update on (x, md) at t (md changed in place): (end code, the mechanism's diagnostics)."""
+        s, w = self.s, self.w
+        relative_kinematics(s.model, s.bp, x, w.ws, w.wm)
+        code = mech_update(s.mech.mtype, self.mp, md, x[L.AUX : L.AUX + NAUX], w.ws[W_PGB : W_PGB + 3], w.wm[M_RGB],
+                           w.ws[W_VGB : W_VGB + 3], w.ws[W_WGB : W_WGB + 3], w.mws, t)  # fmt: skip
+        return code, w.mws[WS_DIAG : WS_DIAG + NDIAG].copy()
+
+    def row(self, x, md, t):
+        s, w = self.s, self.w
+        row = np.zeros(O.NCOL)
+        O.fill_row(s.model, s.bp, s.mech.mtype, self.mp, md, x, EXT, t, w.kbuf, w.xt, w.ws, w.wm, w.mws, w.xi, w.out,
+                   row)
+        return row
+
+
+class Run:
+    """The paper scenario stepped with the compiled kernels: for each step k = 1..n at t_k = k dt, the
+    accepted state x[k - 1], the md it was reached with (md_before) and the md and end code the
+    update left (md_after, code), and the kernel's diagnostics of the update."""
+
+    def __init__(self, s):
+        kern = Kernels(s)
+        n, dt = s.n_steps, s.dt
+        self.t = dt * np.arange(1, n + 1)
+        self.x = np.zeros((n, L.NX))
+        self.md_before = np.zeros((n, len(s.mech.md0)))
+        self.md_after = np.zeros_like(self.md_before)
+        self.code = np.zeros(n, dtype=int)
+        self.diag = np.zeros((n, NDIAG))
+        self.pawl_width = s.mech.mp[PC.P_PW]
+        x, md = s.x0.copy(), s.mech.md0.copy()
+        k1, k2, k3, k4 = (np.zeros(L.NX) for _ in range(4))
+        for k in range(n):
+            kern.deriv(x, md, k1)
+            kern.deriv(x + 0.5 * dt * k1, md, k2)
+            kern.deriv(x + 0.5 * dt * k2, md, k3)
+            kern.deriv(x + dt * k3, md, k4)
+            x += dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            normalize_state(s.model, x)
+            self.x[k], self.md_before[k] = x, md
+            self.code[k], self.diag[k] = kern.update(x, md, self.t[k])
+            self.md_after[k] = md
+            assert self.code[k] == END_NONE
+
+    def changed(self):
+        """Steps at which the update changed md."""
+        return np.nonzero((self.md_after != self.md_before).any(axis=1))[0]
+
+    def tip_contact(self):
+        return (self.diag[:, PC.G_SEG_D : PC.G_SEG_D + PC.NSEG] > 0.0).any(axis=1)
+
+    def in_pawls(self):
+        xi = self.diag[:, PC.G_XI]
+        return (self.md_before[:, PC.MD_LATCHED] == 0.0) & (xi >= -self.pawl_width) & (xi <= 0.0)
+
+
+@pytest.fixture(scope="module")
+def paper():
+    """(system, run, sampled steps): every 25th step, every 5th with the tip touching a wall or in the
+    pawls, every step of the latch closing, and each step at which the update changed md with its two
+    neighbours."""
+    s = build_system(load_scenario("paper", [f"run.duration={DURATION}"]))
+    run = Run(s)
+    n = s.n_steps
+    busy = np.nonzero(run.tip_contact() | run.in_pawls())[0]
+    lam = run.x[:, L.AUX + PC.X_LAM]
+    closing = np.nonzero((lam > 0.0) & (lam < 1.0))[0]
+    steps = set(range(0, n, 25)) | set(busy[::5]) | set(closing) | {k + d for k in run.changed() for d in (-1, 0, 1)}
+    return s, run, np.array(sorted(k for k in steps if 0 <= k < n))
+
+
+@pytest.fixture(scope="module", params=["paper frames", "rotated frames"])
+def frames(request, paper):
+    """The System the sampled states are checked with, and the run's md in its static frame G (the
+    capture point md[MD_HC] is stored in G)."""
+    s, run, steps = paper
+    if request.param == "paper frames":
+        return s, run.md_before[steps], run.md_after[steps]
+    s2 = build_system(rotated_frames_scenario())
+    R_G2G = s2.bp[L.R_AG : L.R_AG + 9].reshape(3, 3).T @ s.bp[L.R_AG : L.R_AG + 9].reshape(3, 3)
+    mds = []
+    for md in (run.md_before[steps], run.md_after[steps]):
+        md = md.copy()
+        md[:, PC.MD_HC : PC.MD_HC + 3] = md[:, PC.MD_HC : PC.MD_HC + 3] @ R_G2G.T
+        mds.append(md)
+    return s2, *mds
+
+
+def assert_matches(got, want, names, what, scale=None):
+    """|got - want| <= RTOL (|want| + scale) for (n_states, n_values) arrays; scale (n_values,): the
+    largest |want| of each value by default."""
+    got, want = np.atleast_2d(got), np.atleast_2d(want)
+    assert got.shape == want.shape
+    err = np.abs(got - want)
+    bound = RTOL * (np.abs(want) + (np.abs(want).max(axis=0) if scale is None else scale))
+    if not (err <= bound).all():
+        i, j = np.unravel_index(np.argmax(err / np.where(bound > 0, bound, 1e-300)), err.shape)
+        raise AssertionError(
+            f"{what}: {names[j]} of state {i}: reference {got[i, j]!r}, kernels {want[i, j]!r}, "
+            f"difference {err[i, j]:.3g} > {bound[i, j]:.3g}"
+        )
+
+
+def compare_rhs(s, xs, mds, mp=None, what="rhs"):
+    """The reference's dx and stored energy against deriv's on each (x, md); returns the kernels' values."""
+    ref, kern = R.DockingRef.of(s, mp), Kernels(s, mp)
+    got = np.array([np.r_[R.rhs(x, md, ref)[:2]] for x, md in zip(xs, mds)])
+    want = kern.rates(xs, mds)
+    assert_matches(got, want, RATE_NAMES, what)
+    return want
+
+
+def compare_update(s, xs, mds, ts, mp=None, what="update"):
+    """The reference's update against mech_update on copies of each md; returns (codes, md after, the
+    kernels' diagnostics)."""
+    ref, kern = R.DockingRef.of(s, mp), Kernels(s, mp)
+    codes, after, diags = [], [], []
+    for i, (x, md, t) in enumerate(zip(xs, mds, ts)):
+        md_ref, md_kern = md.copy(), md.copy()
+        code_ref = R.update(x, md_ref, t, ref)
+        code_kern, diag = kern.update(x, md_kern, t)
+        assert code_ref == code_kern, f"{what}: state {i} at t = {t}: end code {code_ref} != {code_kern}"
+        np.testing.assert_allclose(md_ref, md_kern, rtol=RTOL, atol=1e-14, err_msg=f"{what}: state {i} at t = {t}")
+        assert np.array_equal(md_ref != md, md_kern != md), f"{what}: state {i}: different md slots changed"
+        codes.append(code_kern)
+        after.append(md_kern)
+        diags.append(diag)
+    return np.array(codes), np.array(after), np.array(diags)
+
+
+def compare_rows(s, xs, mds, ts, mp=None, what="row"):
+    """The reference's base row against fill_row's base columns; returns the kernels' full rows."""
+    assert R.BASE_COLUMNS == O.BASE_COLUMNS
+    ref, kern = R.DockingRef.of(s, mp), Kernels(s, mp)
+    got = np.array([R.base_row(x, md, t, ref) for x, md, t in zip(xs, mds, ts)])
+    rows = np.array([kern.row(x, md, t) for x, md, t in zip(xs, mds, ts)])
+    # the total momenta are zero up to round-off (the centre of mass at rest): their scale is the bodies'
+    scale = np.abs(rows[:, : O.NBASE]).max(axis=0)
+    scale[O.C_PN : O.C_PN + 6] = momentum_scale(s, xs)
+    assert_matches(got, rows[:, : O.NBASE], O.BASE_COLUMNS, what, scale)
+    return rows
+
+
+def momentum_scale(s, xs):
+    """The largest sum of the bodies' linear (N s) and angular (N m s, about N's origin) momentum magnitudes."""
+    lin, ang = 0.0, 0.0
+    for m, j, o in ((L.M_A, L.J_A, L.XA_P), (L.M_B, L.J_B, L.XB_P)):
+        m, J = s.bp[m], s.bp[j : j + 9].reshape(3, 3)
+        p, v, w = xs[:, o : o + 3], xs[:, o + 3 : o + 6], xs[:, o + 10 : o + 13]
+        lin = lin + m * np.linalg.norm(v, axis=1)
+        ang = ang + m * np.linalg.norm(np.cross(p, v), axis=1) + np.linalg.norm(w @ J.T, axis=1)
+    return np.r_[[lin.max()] * 3, [ang.max()] * 3]
+
+
+# ---- the paper run -----------------------------------------------------------------------------
+
+
+def test_sampled_states_cover_every_phase_and_event(paper):
+    s, run, steps = paper
+    md, diag = run.md_before[steps], run.diag[steps]
+    assert {int(p) for p in md[:, PC.MD_PHASE]} == {
+        PC.PHASE_FREE, PC.PHASE_CONTACT, PC.PHASE_CAPTURED, PC.PHASE_CUSHIONING, PC.PHASE_ALIGNED,
+    }  # fmt: skip
+    tip = diag[:, PC.G_SEG_D : PC.G_SEG_D + PC.NSEG] > 0.0
+    assert tip[:, 1].sum() >= 10 and tip[:, 2].sum() >= 20  # the tip on the cone and in the bore
+    assert run.in_pawls()[steps].sum() >= 20
+    aux = run.x[steps, L.AUX :]
+    assert ((aux[:, PC.X_LAM] > 0.0) & (aux[:, PC.X_LAM] < 1.0)).sum() >= 15  # the latch closing
+    assert (md[:, PC.MD_RETRACTING] > 0.0).sum() >= 50 and (md[:, PC.MD_RETDONE] > 0.0).sum() >= 10
+    # every step at which the update changed md is sampled: the first touch, the onsets and ends of
+    # the contacts, the capture, the latch closed, the retraction's start and end, the aligned state
+    events = run.changed()
+    assert set(events) <= set(steps) and len(events) >= 15
+    after = run.md_after[events]
+    for slot in (PC.MD_T_CONTACT, PC.MD_T_CAPTURE, PC.MD_T_CUSHION, PC.MD_T_RET0, PC.MD_T_RET1, PC.MD_T_ALIGNED):
+        assert any(run.md_before[k, slot] < 0.0 <= run.md_after[k, slot] for k in events), slot
+    onsets = (after[:, PC.MD_V0 : PC.MD_V0 + 5] > 0.0) & (run.md_before[events, PC.MD_V0 : PC.MD_V0 + 5] == 0.0)
+    assert onsets[:, 1].sum() >= 1 and onsets[:, 2].sum() >= 3
+
+
+def test_rhs_matches_deriv(paper, frames):
+    s, run, steps = paper
+    s_f, md_before, md_after = frames
+    xs = run.x[steps]
+    want = compare_rhs(s_f, xs, md_before, what="rhs, md before the update")
+    compare_rhs(s_f, xs, md_after, what="rhs, md after the update")
+    if s_f is not s:  # the same physical states: the kernels' rates do not depend on the frames G and S
+        assert_matches(want, Kernels(s).rates(xs, run.md_before[steps]), RATE_NAMES, "frame invariance")
+
+
+def test_update_matches_mech_update(paper, frames):
+    s, run, steps = paper
+    s_f, md_before, md_after = frames
+    codes, after, _ = compare_update(s_f, run.x[steps], md_before, run.t[steps])
+    assert (codes == END_NONE).all()
+    np.testing.assert_allclose(after, md_after, rtol=RTOL, atol=1e-14)  # and the run's own md
+
+
+def test_base_row_matches_fill_row(paper, frames):
+    s, run, steps = paper
+    s_f, _, md_after = frames
+    compare_rows(s_f, run.x[steps], md_after, run.t[steps])
+
+
+# ---- constructed states --------------------------------------------------------------------------
+
+
+def placed(s, x_A, p_GB_G, R_GB, v_GB_G, w_GB_G, aux=None):
+    """A state (NX,) with A's inertial states from the state x_A, B at the pose and twist relative to G
+    given, aux zero (or aux)."""
+    R_AG = s.bp[L.R_AG : L.R_AG + 9].reshape(3, 3)
+    R_NA = Rotation.from_quat(x_A[L.XA_Q : L.XA_Q + 4], scalar_first=True).as_matrix()
+    R_NG = R_NA @ R_AG
+    w_NA_N = R_NA @ x_A[L.XA_W : L.XA_W + 3]
+    p_AB_N = R_NA @ s.bp[L.P_AG_A : L.P_AG_A + 3] + R_NG @ p_GB_G
+    R_NB = R_NG @ R_GB
+    x = x_A.copy()
+    x[L.XB_P : L.XB_P + 3] = x_A[L.XA_P : L.XA_P + 3] + p_AB_N
+    x[L.XB_V : L.XB_V + 3] = x_A[L.XA_V : L.XA_V + 3] + np.cross(w_NA_N, p_AB_N) + R_NG @ v_GB_G
+    x[L.XB_Q : L.XB_Q + 4] = Rotation.from_matrix(R_NB).as_quat(scalar_first=True)
+    x[L.XB_W : L.XB_W + 3] = R_NB.T @ (R_NG @ w_GB_G + w_NA_N)
+    x[L.AUX :] = 0.0 if aux is None else aux
+    return x
+
+
+def cone_point(mp, xi, rho, phi):
+    """The point at (xi, rho, phi) of the cone's coordinates, in G."""
+    a, e1 = mp[PC.P_A : PC.P_A + 3], mp[PC.P_E1 : PC.P_E1 + 3]
+    return mp[PC.P_S : PC.P_S + 3] + xi * a + rho * (math.cos(phi) * e1 + math.sin(phi) * np.cross(a, e1))
+
+
+def head_at(s, x_A, X_G, R_GB, v_GB_G, w_GB_G):
+    """The state with the probe's (rigid, unlatched) head centre at X_G."""
+    mp = s.mech.mp
+    H_B = mp[PC.P_B : PC.P_B + 3] + mp[PC.P_L] * mp[PC.P_U : PC.P_U + 3]
+    return placed(s, x_A, X_G - R_GB @ H_B, R_GB, v_GB_G, w_GB_G)
+
+
+def wall_cases(mp):
+    """Tip centres (xi, rho) in each wall segment's region and at each edge, about 1-2 mm into the wall."""
+    xim, rm, rf, xit, rb, xib, rt = (mp[i] for i in (PC.P_XIM, PC.P_RM, PC.P_RF, PC.P_XIT, PC.P_RB, PC.P_XIB, PC.P_RT))
+    c, sn = mp[PC.P_COS], mp[PC.P_SIN]
+    n_cone, n_bore = np.array([-sn, -c]), np.array([0.0, -1.0])
+    mid = np.array([xim, rm]) + 0.5 * mp[PC.P_LC] * np.array([c, -sn]) + (rt - 1e-3) * n_cone
+    throat = np.array([xit, rb]) + (rt - 1e-3) * (n_cone + n_bore) / np.linalg.norm(n_cone + n_bore)
+    return {
+        "flange": (xim - rt + 1e-3, 0.5 * (rm + rf)),
+        "flange edge": (xim - 0.02, rf + 0.02),
+        "mouth rim": (xim - 0.02, rm - 0.02),
+        "cone": tuple(mid),
+        "throat": tuple(throat),
+        "bore": (-0.03, rb - rt + 1e-3),
+        "bottom": (xib - rt + 1e-3, 1e-3),
+        "bore and bottom": (xib - rt + 1e-3, rb - rt + 1e-3),
+        "pawls": (-0.004, 1e-3),
+        "pawls and bore": (-0.006, rb - rt + 5e-4),
+    }
+
+
+def rod_on_rim(s, x_A, delta, tilt, phi, v, w):
+    """The state with the rod's axis passing delta inside its radius from the mouth rim, leaning by tilt
+    towards the cone axis in the meridian plane at phi."""
+    mp = s.mech.mp
+    a = mp[PC.P_A : PC.P_A + 3]
+    e_r = cone_point(mp, 0.0, 1.0, phi) - mp[PC.P_S : PC.P_S + 3]
+    C = cone_point(mp, mp[PC.P_XIM], mp[PC.P_RM], phi)
+    u = math.cos(tilt) * a - math.sin(tilt) * e_r
+    n_in = -(math.sin(tilt) * a + math.cos(tilt) * e_r)  # normal to u, from the rim towards the rod axis
+    P = C + (mp[PC.P_RR] - delta) * n_in
+    b = P - 0.8 * mp[PC.P_LROD] * u
+    R0 = Rotation.align_vectors([a], [mp[PC.P_U : PC.P_U + 3]])[0]
+    R_GB = (Rotation.from_rotvec(-tilt * np.cross(a, e_r)) * R0).as_matrix()
+    return placed(s, x_A, b - R_GB @ mp[PC.P_B : PC.P_B + 3], R_GB, v, w)
+
+
+@pytest.fixture(scope="module")
+def constructed(paper):
+    """Unlatched states with the tip at each wall and edge, in the pawls, and the rod on the rim; A's states
+    from the run (moving and turned a little), B's twist random; md fresh (no onset speed) and with onset
+    speeds recorded."""
+    s, run, _ = paper
+    rng = np.random.default_rng(7)
+    x_A = run.x[1200]
+    md_fresh = run.md_before[1200].copy()  # in contact, before the capture
+    md_v0 = md_fresh.copy()
+    md_v0[PC.MD_V0 : PC.MD_V0 + 5] = 0.03
+    xs, mds, labels = [], [], []
+    for label, (xi, rho) in wall_cases(s.mech.mp).items():
+        for _ in range(2):
+            R_GB = Rotation.from_rotvec(rng.normal(0.0, 0.05, 3)).as_matrix()
+            x = head_at(s, x_A, cone_point(s.mech.mp, xi, rho, rng.uniform(-math.pi, math.pi)), R_GB,
+                        rng.normal(0.0, 0.05, 3), rng.normal(0.0, 0.02, 3))  # fmt: skip
+            xs += [x, x]
+            mds += [md_fresh, md_v0]
+            labels += [label, label]
+    for delta in (5e-4, 2e-3):
+        for tilt in (0.5, 0.8):
+            x = rod_on_rim(s, x_A, delta, tilt, rng.uniform(-math.pi, math.pi), rng.normal(0.0, 0.05, 3),
+                           rng.normal(0.0, 0.02, 3))  # fmt: skip
+            xs += [x, x]
+            mds += [md_fresh, md_v0]
+            labels += ["rod", "rod"]
+    return s, np.array(xs), np.array(mds), labels
+
+
+def test_constructed_contacts_match(constructed):
+    s, xs, mds, labels = constructed
+    ts = np.full(len(xs), 1.2)
+    compare_rhs(s, xs, mds, what="rhs, constructed contacts")
+    _, _, diag = compare_update(s, xs, mds, ts, what="update, constructed contacts")
+    compare_rows(s, xs, mds, ts, what="row, constructed contacts")
+    # each case is what it says (from the kernels' diagnostics)
+    touching = {lab: set() for lab in labels}
+    for lab, d in zip(labels, diag):
+        touching[lab] |= {k for k in range(PC.NSEG) if d[PC.G_SEG_D + k] > 0.0}
+        if d[PC.G_ROD_D] > 0.0:
+            touching[lab].add("rod")
+        if -s.mech.mp[PC.P_PW] <= d[PC.G_XI] <= 0.0:
+            touching[lab].add("pawls")
+    expect = {
+        "flange": {0}, "flange edge": {0}, "mouth rim": {1}, "cone": {1}, "throat": {2}, "bore": {2},
+        "bottom": {3}, "bore and bottom": {2, 3}, "pawls": {"pawls"}, "pawls and bore": {2, "pawls"},
+    }  # fmt: skip
+    for lab, want in expect.items():
+        assert touching[lab] == want, lab
+    assert "rod" in touching["rod"]
+
+
+def test_end_stops_and_failures_match(paper):
+    """What the paper run does not reach: the buffer on its stops (force and out-of-stroke end), the
+    bounce and escape out of the mouth, the stall, the aligned end, and failures not ending the run."""
+    s, run, _ = paper
+    mp = s.mech.mp
+    k_close = np.nonzero((run.x[:, L.AUX + PC.X_LAM] > 0.0) & (run.x[:, L.AUX + PC.X_LAM] < 1.0))[0][5]
+    k_cushion, k_contact = 3000, 1200
+    cases = []  # (x, md, t, the end code expected)
+    for k in (k_close, k_cushion):
+        for stroke in (mp[PC.P_SMAX] + 4e-3, mp[PC.P_SMIN] - 4e-3):
+            x = run.x[k].copy()
+            x[L.AUX + PC.X_S] = stroke
+            cases.append((x, run.md_before[k], run.t[k], END_OUT_OF_STROKE))
+    md_contact = run.md_before[k_contact]
+    x_A = run.x[k_contact]
+    out = -0.05 * mp[PC.P_A : PC.P_A + 3]  # moving out of the cone
+    xi_out = mp[PC.P_XIM] - mp[PC.P_RT] - mp[PC.P_ESC] - 0.02
+    for rho, code in ((0.04, END_BOUNCED_OFF), (mp[PC.P_RM] + 0.05, END_ESCAPED)):
+        x = head_at(s, x_A, cone_point(mp, xi_out, rho, 0.7), np.eye(3), out, np.zeros(3))
+        cases.append((x, md_contact, run.t[k_contact], code))
+    t_late = md_contact[PC.MD_T_CONTACT] + mp[PC.P_TMAX] + 0.5
+    cases.append((run.x[k_contact], md_contact, t_late, END_NO_CAPTURE))
+    xs, mds, ts, expect = (np.array(c) for c in zip(*cases))
+
+    compare_rhs(s, xs, mds, what="rhs, stops and failures")
+    codes, after, _ = compare_update(s, xs, mds, ts, what="update, stops and failures")
+    assert codes.tolist() == expect.tolist()
+    compare_rows(s, xs, mds, ts, what="row, stops and failures")
+    # failures recorded but not ending the run, and a run ending at the aligned state
+    mp_go_on = mp.copy()
+    mp_go_on[PC.P_ENDF] = 0.0
+    codes, after_go_on, _ = compare_update(s, xs, mds, ts, mp_go_on, what="update, failures not ending the run")
+    assert (codes == END_NONE).all() and np.array_equal(after_go_on[:, PC.MD_PHASE], after[:, PC.MD_PHASE])
+    # a failed mechanism's update only tracks the contacts' onset speeds
+    compare_update(s, xs, after, ts + 1.0, what="update after a failure")
+    k_aligned = int(np.nonzero(run.md_after[:, PC.MD_PHASE] == PC.PHASE_ALIGNED)[0][0])
+    mp_stop = mp.copy()
+    mp_stop[PC.P_ENDA] = 1.0
+    codes, _, _ = compare_update(s, run.x[[k_aligned]], run.md_before[[k_aligned]], run.t[[k_aligned]], mp_stop,
+                                 what="update, ending at the aligned state")  # fmt: skip
+    assert codes.tolist() == [END_ALIGNED]
