@@ -9,6 +9,7 @@ Also measured: the start-up of `sdhs run` with a warm compile cache.
 
 from __future__ import annotations
 
+import json
 import statistics
 import subprocess
 import sys
@@ -170,17 +171,22 @@ def mujoco_step(n_steps=20000):
 
 
 def startup(repeats=5):
-    """Wall time of a 1-step `sdhs run` (warm cache): the start-up a user waits for."""
+    """`sdhs run` of one step (warm cache), median of repeats: (start-up s, whole command s).
+
+    Start-up is the summary's ``startup_s``: process start to the first step (imports, the
+    scenario, the system, the compiled loop loaded). The whole command adds the step, the results
+    folder and the report with its figures."""
     sdhs = str(Path(sys.executable).parent / "sdhs")
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sdhs, "run", "free-flight-example", "--out", tmp, "--set", "run.duration=0.001", "-q"]
         subprocess.run(cmd, check=True, capture_output=True)
-        ts = []
+        ts, ss = [], []
         for _ in range(repeats):
             t0 = time.perf_counter()
             subprocess.run(cmd, check=True, capture_output=True)
             ts.append(time.perf_counter() - t0)
-    return statistics.median(ts)
+            ss.append(json.loads((Path(tmp) / "summary.json").read_text())["startup_s"])
+    return statistics.median(ss), statistics.median(ts)
 
 
 def run() -> dict:
@@ -190,8 +196,8 @@ def run() -> dict:
         "numpy_reference_us": reference(),
         "mujoco_us": None,
         "mujoco_rollout_us": None,
-        "startup_s": startup(),
     }
+    r["startup_s"], r["one_step_command_s"] = startup()
     mj = mujoco_step()
     if mj is not None:
         r["mujoco_us"], r["mujoco_rollout_us"] = mj
@@ -220,7 +226,8 @@ def report(r: dict) -> str:
         )
     else:
         lines.append("  MuJoCo: not installed (pip install -e '.[bench]')")
-    lines.append(f"  `sdhs run` start-up, warm cache      {r['startup_s']:9.3f} s")
+    lines.append(f"  `sdhs run` start-up, warm cache      {r['startup_s']:9.3f} s  (process start to the first step; "
+                 f"the whole 1-step command with its report {r['one_step_command_s']:.3f} s)")
     return "\n".join(lines)
 
 

@@ -104,22 +104,28 @@ def test_compiled_loop_equals_separate_evaluations(paper_to_alignment):
     assert (np.abs(r.data[1:, O.C_TEL : O.C_TEL + NTEL] - tel) <= REL * scale[O.C_TEL : O.C_TEL + NTEL]).all()
 
 
-@pytest.mark.parametrize("probe_on_b", [True, False])
-def test_stage_path_equals_deriv(paper_to_alignment, probe_on_b):
+@pytest.mark.parametrize("probe_on_b, g_turned", [(True, False), (False, False), (True, True)])
+def test_stage_path_equals_deriv(paper_to_alignment, probe_on_b, g_turned):
     """deriv_stage (scalars, kernel inlined) against deriv (through ws), on every state of the run;
     with the probe flagged on A as well (the other pose and wrench conversion; the geometry is then
-    not a docking one, but the two paths must still agree)."""
+    not a docking one, but the two paths must still agree), and with G turned against A."""
     s, _, (_, _, xs, mds, _, _) = paper_to_alignment
     mp = s.mech.mp.copy()
     mp[PC.P_ON_B] = 1.0 if probe_on_b else 0.0
+    bp = s.bp.copy()
+    if g_turned:  # G not parallel to A: the scalar path's general R_AG products (the paper's G_IS_A skips them)
+        from scipy.spatial.transform import Rotation
+
+        bp[L.R_AG : L.R_AG + 9] = Rotation.from_rotvec([0.3, -0.5, 0.7]).as_matrix().ravel()
+        bp[L.G_IS_A] = 0.0
     w = O.Workspace()
     ext = np.zeros(6)
     states = list(zip(xs[::7], mds[::7]))
     d_ref, d_fast = np.zeros((len(states), L.NX)), np.zeros((len(states), L.NX))
     u_ref, u_fast = np.zeros(len(states)), np.zeros(len(states))
     for i, (x, md) in enumerate(states):
-        u_ref[i] = deriv(s.model, s.bp, s.mech.mtype, mp, md, x, ext, w.ws, w.wm, w.mws, d_ref[i])
-        u_fast[i] = deriv_stage(s.model, s.bp, s.mech.mtype, mp, md, x, ext, w.ws, w.wm, w.mws, d_fast[i])
+        u_ref[i] = deriv(s.model, bp, s.mech.mtype, mp, md, x, ext, w.ws, w.wm, w.mws, d_ref[i])
+        u_fast[i] = deriv_stage(s.model, bp, s.mech.mtype, mp, md, x, ext, w.ws, w.wm, w.mws, d_fast[i])
     scale = np.maximum(np.abs(d_ref).max(axis=0), 1e-300)  # per state component over the run
     assert (np.abs(d_fast - d_ref) <= 1e-11 * scale).all()
     assert np.allclose(u_fast, u_ref, rtol=1e-11, atol=1e-11 * np.abs(u_ref).max())

@@ -244,13 +244,16 @@ def run_ideal(system: System, progress: Callable[[int, int], None] | None = None
               prepared: IdealRun | None = None) -> RunResult:
     """Run the ideal (full-digital) loop of a system; progress(steps_done, n_steps) between chunks.
 
-    The steps run in chunks (sdhs.loops.ideal.simulate); with two CPUs the telemetry rows of
-    each chunk are written (record_rows) on a second thread while the next chunk is stepped,
-    through two logs used in turn. Both kernels run without the GIL. The two threads are kept
-    apart for the run: the calling thread stays on the CPU it runs on, the row thread on the
-    others (left alone, the scheduler tends to wake the row thread on the stepping thread's CPU,
-    and the two then share it); the calling thread's CPU set is restored afterwards. ``wall_s`` covers both kernels, from the first step to the last row written.
-    ``prepared``: the run's start-up made beforehand (:func:`prepare_ideal`), else made here.
+    The steps run in chunks (sdhs.loops.ideal.simulate, :func:`_chunks`). With two CPUs the
+    telemetry rows of each chunk are written (record_rows) on the row thread while the next chunk
+    is stepped, through two logs used in turn; when the row thread has not begun a chunk's rows by
+    the time its log is needed again, this thread writes them (:class:`_Job`). Both kernels run
+    without the GIL, and the garbage collector is off during the steps. The two threads are kept
+    apart for the run: this thread on the CPU it runs on, the row thread on the others (left
+    alone, the scheduler tends to wake the row thread on the stepping thread's CPU, and the two
+    then share it); this thread's CPU set is restored afterwards. ``wall_s`` covers both
+    kernels, from the first step to the last row written. ``prepared``: the run's start-up made
+    beforehand (:func:`prepare_ideal`), else made here.
     """
     s = system
     pr = prepared if prepared is not None else IdealRun(s)
@@ -269,9 +272,12 @@ def run_ideal(system: System, progress: Callable[[int, int], None] | None = None
     mask = None
     split = cpu_split() if rows is not None else None
     if split is not None:
-        mask = os.sched_getaffinity(0)
-        os.sched_setaffinity(0, split[0])
-        os.sched_setaffinity(rows.tid, split[1])
+        try:  # an optimisation only: a refused request leaves both threads where they are
+            mask = os.sched_getaffinity(0)
+            os.sched_setaffinity(rows.tid, split[1])
+            os.sched_setaffinity(0, split[0])
+        except OSError:
+            pass
     k = 0
     chunk = 0
     code = END_OK
@@ -306,7 +312,10 @@ def run_ideal(system: System, progress: Callable[[int, int], None] | None = None
             gc.enable()
         pr.close()
         if mask is not None:
-            os.sched_setaffinity(0, mask)
+            try:
+                os.sched_setaffinity(0, mask)
+            except OSError:
+                pass
     n_used = k // re + 1 + (1 if (code != END_OK and k % re) else 0)
     cols = O.column_names(s.mech.diss_names, s.mech.tel_names)
     return RunResult(
