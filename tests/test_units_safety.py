@@ -258,3 +258,38 @@ def test_unit_health_columns_follow_the_executive_record_and_the_trackers():
         assert r[5] == k + 1 + bad and r[6] == k + 1 and r[7] == k  # received, accepted, lost
         assert r[11] == bad  # rejected (total)
     assert rows[6][2] >= 150_000  # tick 5's 0.2 ms of CPU shows in the next row
+
+
+def test_platform_check_judges_commands_by_the_stroke_and_legs_by_the_end_stops():
+    """The servo overshoots its command: with the command on the stroke's end an actual leg may
+    pass it a little, inside the margin to the end stops. That is reported, not judged unsafe;
+    a command outside the stroke, or a leg on its end stop, is."""
+    from sdhs import build_system, load_scenario
+    from sdhs.loops.hil import build_hil
+    from sdhs.units.supervisor import _platform_check
+
+    hs = build_hil(build_system(load_scenario("paper")))
+    lim, servo = hs.platform.limits, hs.platform.servo
+    assert servo.end_stop_max - lim.length_max >= 0.01  # the paper platform's margin (20 mm)
+
+    def rig(legs_act, legs_cmd):
+        n = len(legs_act)
+        r = {"k": np.arange(n)}
+        for i in range(6):
+            r[f"leg_act_{i}"] = np.asarray(legs_act, float)
+            r[f"legdot_act_{i}"] = np.zeros(n)
+            r[f"leg_cmd_applied_{i}"] = np.asarray(legs_cmd, float)
+        return r
+
+    top = lim.length_max
+    over = _platform_check(hs, rig([top - 1e-3, top + 25e-6], [top - 1e-3, top]))
+    assert over["within_stroke"] and over["commands_within_stroke"] and over["legs_within_end_stops"]
+    assert over["leg_beyond_stroke_m"] == pytest.approx(25e-6)
+    inside = _platform_check(hs, rig([top - 1e-3, top - 2e-3], [top - 1e-3, top - 2e-3]))
+    assert inside["within_stroke"] and inside["leg_beyond_stroke_m"] == 0.0
+    bad_cmd = _platform_check(hs, rig([top - 1e-3, top], [top - 1e-3, top + 1e-6]))
+    assert not bad_cmd["within_stroke"] and not bad_cmd["commands_within_stroke"]
+    on_stop = _platform_check(hs, rig([top, servo.end_stop_max], [top, top]))
+    assert not on_stop["within_stroke"] and not on_stop["legs_within_end_stops"]
+    low = _platform_check(hs, rig([lim.length_min - 3e-6], [lim.length_min]))
+    assert low["within_stroke"] and low["leg_beyond_stroke_m"] == pytest.approx(3e-6)

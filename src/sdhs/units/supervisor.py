@@ -437,12 +437,25 @@ def merge_rows(system, hs, dcu, scu, rig) -> np.ndarray:
 
 
 def _platform_check(hs, rig) -> dict:
+    """The platform's safety figures of a run from the rig's rows.
+
+    ``within_stroke``: every applied leg command inside the command stroke (the limiter's
+    guarantee) and every actual leg strictly inside the mechanical end stops, which lie
+    ``servo.end_stop_*`` beyond it. The servo follows its command with overshoot, so an actual
+    leg may pass the command stroke by a little while its command sits on the stroke's end; that
+    excursion is what the margin to the end stops is for, and it is reported
+    (``leg_beyond_stroke_m``, 0 if none) rather than judged unsafe.
+    """
     lim = hs.platform.limits
+    servo = hs.platform.servo
     if rig is None or len(rig["k"]) == 0:
         return {"rows": 0}
     legs = np.stack([rig[f"leg_act_{i}"] for i in range(6)], axis=1)
     rates = np.stack([rig[f"legdot_act_{i}"] for i in range(6)], axis=1)
     cmds = np.stack([rig[f"leg_cmd_applied_{i}"] for i in range(6)], axis=1)
+    cmds_ok = bool(cmds.min() >= lim.length_min - 1e-9 and cmds.max() <= lim.length_max + 1e-9)
+    legs_ok = bool(legs.min() > servo.end_stop_min and legs.max() < servo.end_stop_max)
+    beyond = max(0.0, float(lim.length_min - legs.min()), float(legs.max() - lim.length_max))
     return {
         "rows": int(legs.shape[0]),
         "leg_min_m": float(legs.min()),
@@ -452,9 +465,13 @@ def _platform_check(hs, rig) -> dict:
         "leg_speed_max_m_s": float(np.abs(rates).max()),
         "stroke_min_m": float(lim.length_min),
         "stroke_max_m": float(lim.length_max),
+        "end_stop_min_m": float(servo.end_stop_min),
+        "end_stop_max_m": float(servo.end_stop_max),
         "speed_limit_m_s": float(lim.speed_max),
-        "within_stroke": bool(legs.min() >= lim.length_min - 1e-9 and legs.max() <= lim.length_max + 1e-9
-                              and cmds.min() >= lim.length_min - 1e-9 and cmds.max() <= lim.length_max + 1e-9),
+        "commands_within_stroke": cmds_ok,
+        "legs_within_end_stops": legs_ok,
+        "leg_beyond_stroke_m": beyond,
+        "within_stroke": cmds_ok and legs_ok,
         "final_legs_m": [float(v) for v in legs[-1]],
         "home_legs_m": [float(v) for v in hs.platform.home_legs],
     }
@@ -534,7 +551,8 @@ def merge_run(system, hs, out_dir: Path, pacing: str, faults: list[dict], codes:
     failure = None
     if all_faults:
         if not plat.get("within_stroke", False):
-            failure = "unsafe: the platform left its stroke"
+            failure = ("unsafe: a leg command left the stroke" if not plat.get("commands_within_stroke", False)
+                       else "unsafe: a leg reached its end stop")
             verdict = "unsafe"
         elif t_park is not None:
             verdict = f"safe stop: {all_faults[0]['source']}: {all_faults[0]['reason']} at t = {all_faults[0]['t']:.3f} s; parked"
