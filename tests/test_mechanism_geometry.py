@@ -361,3 +361,17 @@ def test_buffer6_isotropic_couple_is_minus_k_theta():
     R_GFa = R_AG.T @ Rotation.from_quat(spec.q_active, scalar_first=True).as_matrix()
     lever = R @ np.array(spec.frame_passive)
     assert out[3:] == pytest.approx(R_GFa @ (-4e4 * th) + np.cross(lever, out[:3]), rel=1e-10, abs=1e-8)
+
+
+def test_axis_angle_equals_atan2_on_both_sides_of_its_series_bound():
+    """probe_cone.axis_angle takes small angles from a series: it must give atan2's angle (and
+    theta / sin theta) to rounding, for angles on both sides of the series' bound."""
+    rng = np.random.default_rng(7)
+    th = np.concatenate([rng.uniform(0.0, 0.2, 4000), [0.0, 1e-300, 1e-9, math.asin(PC.AXIS_SERIES_MAX)],
+                         rng.uniform(0.2, 3.1, 500)])
+    for t in th:
+        sn, cs = math.sin(t), math.cos(t)
+        got, ratio = PC.axis_angle(sn, cs)
+        ref = math.atan2(sn, cs)
+        assert abs(got - ref) <= 4e-16 * max(ref, 1e-300), (t, got, ref)
+        assert abs(ratio - (ref / sn if sn > 1e-15 else 1.0)) <= 4e-16, (t, ratio)

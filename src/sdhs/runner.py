@@ -24,7 +24,7 @@ from sdhs.system import System
 
 CHUNK_STEPS = 2000  #: steps per compiled call between progress updates (the HIL loop)
 LOG_STEPS = 1000  #: steps per chunk of the ideal loop (its rows are written while the next chunk runs)
-TAIL_STEPS = 100  #: the ideal loop's last chunk at most
+TAIL_STEPS = 50  #: the ideal loop's last chunks at most twice this
 N_LOGS = 2  #: chunk logs: the rows of one chunk are written while the next one is stepped
 
 
@@ -125,11 +125,18 @@ def cpu_split() -> tuple[set[int], set[int]] | None:
 
 
 def _chunks(n_steps: int):
-    """Chunk lengths of a run: LOG_STEPS each, the last one at most TAIL_STEPS (its rows are
-    the only ones not written while steps run)."""
+    """Chunk lengths of a run: LOG_STEPS each, then halving down to TAIL_STEPS over the last
+    2 LOG_STEPS. A chunk's rows are written while the next chunk is stepped, and take about a
+    third of its time: halving keeps that so to the end, and the last chunk's rows, the only ones
+    not written while steps run, are few."""
     left = n_steps
     while left > 0:
-        n = left if left <= TAIL_STEPS else min(LOG_STEPS, left - TAIL_STEPS)
+        if left >= 2 * LOG_STEPS:
+            n = LOG_STEPS
+        elif left > 2 * TAIL_STEPS:
+            n = left // 2
+        else:
+            n = left
         yield n
         left -= n
 

@@ -316,6 +316,27 @@ def rod_rim_closest(mp, b0, b1, b2, u0, u1, u2):
     return t, px, py, pz, cx, cy, cz
 
 
+AXIS_SERIES_MAX = 0.125  #: sin of the largest axis angle (7.2 deg) that axis_angle takes from its series
+
+
+@njit(cache=True, inline="always")
+def axis_angle(sn, cs):
+    """(theta, theta / sin theta) of the angle between two unit vectors from sn = |a x u| >= 0
+    and cs = a . u: atan2(sn, cs), and the ratio the aligning spring's torque needs (1 at 0).
+
+    Below sin theta = AXIS_SERIES_MAX (with cs > 0) from the Maclaurin series of asin(s)/s to s^16
+    (the next term is below 6e-19 of the sum there, so the result is atan2's to rounding, about
+    4x cheaper: the aligned probe's case at every RK stage); else from atan2.
+    """
+    if sn <= AXIS_SERIES_MAX and cs > 0.0:
+        s2 = sn * sn
+        r = 1.0 + s2 * (1.0 / 6.0 + s2 * (3.0 / 40.0 + s2 * (5.0 / 112.0 + s2 * (35.0 / 1152.0 + s2 * (
+            63.0 / 2816.0 + s2 * (231.0 / 13312.0 + s2 * (143.0 / 10240.0 + s2 * (6435.0 / 557056.0))))))))
+        return sn * r, r
+    th = math.atan2(sn, cs)
+    return th, (th / sn if sn > 1e-15 else 1.0)
+
+
 @njit(cache=True, inline="always")
 def closure(lc):
     """Grip of the closing latch, f(lam) = lam^3 (10 - 15 lam + 6 lam^2), for lam in [0, 1]."""
@@ -555,13 +576,10 @@ def probe_cone_terms(mp, md, aux, px, py, pz, R0, R1, R2, R3, R4, R5, R6, R7, R8
         cy_ = az * u0 - ax * u2
         cz_ = ax * u1 - ay * u0
         sn = math.sqrt(cx_ * cx_ + cy_ * cy_ + cz_ * cz_)
-        th = math.atan2(sn, ax * u0 + ay * u1 + az * u2)
+        th, th_over_sn = axis_angle(sn, ax * u0 + ay * u1 + az * u2)
         kth = lam * mp[P_KTH]
         cth = lam * mp[P_CTH]
-        if sn > 1e-15:
-            f = kth * th / sn
-        else:
-            f = kth
+        f = kth * th_over_sn
         wu = wx * u0 + wy * u1 + wz * u2
         wp0, wp1, wp2 = wx - wu * u0, wy - wu * u1, wz - wu * u2
         m0 = -f * cx_ - cth * wp0
@@ -629,7 +647,7 @@ def probe_cone_terms(mp, md, aux, px, py, pz, R0, R1, R2, R3, R4, R5, R6, R7, R8
             cy_ = az * u0 - ax * u2
             cz_ = ax * u1 - ay * u0
             sn = math.sqrt(cx_ * cx_ + cy_ * cy_ + cz_ * cz_)
-            ws[WS_DIAG + G_TH] = math.atan2(sn, ax * u0 + ay * u1 + az * u2)
+            ws[WS_DIAG + G_TH] = axis_angle(sn, ax * u0 + ay * u1 + az * u2)[0]
         ws[WS_DIAG + G_VH] = math.sqrt(vh0 * vh0 + vh1 * vh1 + vh2 * vh2)
         ws[WS_DIAG + G_VAX] = vh0 * ax + vh1 * ay + vh2 * az
     return energy, W0, W1, W2, W3, W4, W5
