@@ -423,16 +423,19 @@ def deriv(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx):
 # 3x3 matrices as row-major 9-tuples and vectors as 3-tuples, which the compiler keeps in
 # registers (through ws, each number costs a store and a reload). It does the same arithmetic in
 # the same order as deriv (_exact_kinematics mirrors relative_kinematics, _body_wrenches and
-# _exact_rates the equations of motion), so the same bits: tests/test_ideal_loop.py checks the two
-# paths against each other. deriv keeps its own copy: the tuple helpers inlined there as well
-# would cost compile time (numba's inlining is slow) for no gain outside this case.
+# _exact_rates the equations of motion), compiled with sdhs.math.fp.FAST (fused multiply-add,
+# reassociation), so the two differ in the last bits only: tests/test_ideal_loop.py checks them
+# against each other to 1e-11 of each component's scale. deriv keeps its own copy: the tuple
+# helpers inlined there as well would cost compile time (numba's inlining is slow) for no gain
+# outside this case.
 
 
 @njit(cache=True, _nrt=False, fastmath=FAST)
 def deriv_diag(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx):
-    """:func:`deriv` (the same dx and stored energy, to the bit) that also leaves the mechanism's
-    diagnostics in mws (:func:`sdhs.mechanism.kernel.mech_diagnostics`), for the mechanism's
-    update and telemetry of this state (the ideal loop's one evaluation of an accepted state)."""
+    """:func:`deriv` (the same dx and stored energy, up to rounding: see above) that also
+    leaves the mechanism's diagnostics in mws (:func:`sdhs.mechanism.kernel.mech_diagnostics`),
+    for the mechanism's update and telemetry of this state (the ideal loop's one evaluation of
+    an accepted state)."""
     if model == L.EXACT and mtype == MECH_PROBE_CONE:
         kin = _exact_kinematics(bp, x)
         _put_exact_kinematics(x, kin, ws, wm)
@@ -455,7 +458,7 @@ def deriv_diag(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx):
 
 @njit(cache=True, inline="always")
 def deriv_stage(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx):
-    """:func:`deriv` for an integrator's stage: the same dx and stored energy (to the bit), but ws
+    """:func:`deriv` for an integrator's stage: the same dx and stored energy (up to rounding), but ws
     and wm are left undefined (no caller reads them after a stage); the exact model with the
     probe/cone runs on the scalar path (:func:`_exact_probe_cone_stage`)."""
     if model == L.EXACT and mtype == MECH_PROBE_CONE:
