@@ -146,7 +146,8 @@ def test_rows_on_a_second_thread_equal_rows_between_chunks(monkeypatch, sets):
     to the bit, also when the run ends between two recorded steps."""
     from sdhs import runner
 
-    assert runner.cpu_split() is not None  # the machine has two CPUs: the threaded path is taken
+    if runner.cpu_split() is None:
+        pytest.skip("one CPU available: run_ideal has no row thread here")
     s = build_system(load_scenario("paper", sets))
     threaded = run_ideal(s)
     monkeypatch.setattr(runner, "cpu_split", lambda: None)
