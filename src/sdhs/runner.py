@@ -6,9 +6,9 @@ import gc
 import json
 import os
 import queue
-from collections import deque
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable

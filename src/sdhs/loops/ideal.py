@@ -27,9 +27,9 @@ from sdhs.dynamics.two_body import M_RGB, W_PGB, W_RGB, W_VGB, W_WGB, all_finite
 from sdhs.dynamics import layout as L
 from sdhs.math.fp import FAST
 from sdhs.mechanism.kernel import NAUX, ND, mech_update_diag
-from sdhs.mechanism.slots import WS_DIAG
+from sdhs.mechanism.slots import WS_DAUX, WS_DIAG
 
-NDIAG = 36  #: the mechanism's diagnostics, mws[WS_DIAG : WS_DIAG + NDIAG]
+NDIAG = WS_DAUX - WS_DIAG  #: the mechanism's diagnostics region, mws[WS_DIAG : WS_DAUX]
 NLOGW = L.NWS_DYN + NDIAG + 1  #: a log entry's evaluation: ws, the diagnostics, the stored energy
 
 END_OK = 0

@@ -1,9 +1,9 @@
 """Array sizes, scratch regions and end codes shared by every mechanism kernel.
 
 The run loop reads the sizes from :mod:`sdhs.mechanism.kernel` (which re-exports them).
-Compiled kernels bake these numbers in when they are compiled; numba's on-disk cache does
-not notice a change here, so after changing one, delete the ``*.nbi`` / ``*.nbc`` cache files
-under ``src/sdhs``.
+Compiled kernels bake these numbers in when they are compiled; the kernel cache is kept per
+digest of the kernel sources, this module included (sdhs._kernel_cache), so a change here
+compiles them again.
 """
 
 from __future__ import annotations
