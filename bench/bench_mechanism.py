@@ -40,7 +40,7 @@ from sdhs.config.loader import load_scenario
 from sdhs.dynamics import layout as L
 from sdhs.dynamics import outputs as O
 from sdhs.dynamics.two_body import EXTERNAL, M_RGB, W_PGB, W_VGB, W_WGB, deriv, deriv_stage, relative_kinematics
-from sdhs.loops.ideal import NLOGW, simulate
+from sdhs.loops.ideal import simulate
 from sdhs.mechanism import kernel as K
 from sdhs.mechanism import probe_cone as PC
 from sdhs.runner import run_ideal
@@ -151,7 +151,7 @@ def paper_states(system):
     md = s.mech.md0.copy()
     ext = np.zeros(6)
     w = O.Workspace()
-    log = (np.zeros((1, L.NX)), np.zeros((1, NLOGW)), np.zeros(1, dtype=np.int64), np.zeros((2, K.ND)), np.zeros(2, dtype=np.int64))
+    log = (np.zeros((1, L.NX)), np.zeros(1, dtype=np.int64), np.zeros((2, K.ND)), np.zeros(2, dtype=np.int64))
     tel = np.zeros(K.NTEL)
     xs, mds, names = [], [], []
     for k in range(s.n_steps):

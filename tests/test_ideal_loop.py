@@ -141,17 +141,20 @@ def test_stage_path_equals_deriv(paper_to_alignment, probe_on_b, g_turned):
     ],
 )
 def test_rows_on_a_second_thread_equal_rows_between_chunks(monkeypatch, sets):
-    """run_ideal writes each chunk's rows on a second thread while the next chunk runs (with two
-    CPUs, as here); without, between the chunks. The same kernels on the same logs: the same rows
-    to the bit, also when the run ends between two recorded steps."""
+    """run_ideal has the rows written by a row pump on a second thread while the next chunks run
+    (with two CPUs, as here), the stepping thread helping when it finds no free log; without,
+    the stepping thread writes them all between the chunks. The same kernels on the same logs:
+    the same rows to the bit, also when the run ends between two recorded steps."""
     from sdhs import runner
 
     if runner.cpu_split() is None:
         pytest.skip("one CPU available: run_ideal has no row thread here")
     s = build_system(load_scenario("paper", sets))
     threaded = run_ideal(s)
+    assert threaded.extra["row_blocks_by_row_thread"] > 0
     monkeypatch.setattr(runner, "cpu_split", lambda: None)
     single = run_ideal(s)
+    assert single.extra["row_blocks_by_row_thread"] == 0
     assert (threaded.steps, threaded.end_code) == (single.steps, single.end_code)
     assert threaded.data.shape == single.data.shape
     assert np.array_equal(threaded.data, single.data)
@@ -159,3 +162,26 @@ def test_rows_on_a_second_thread_equal_rows_between_chunks(monkeypatch, sets):
     last = threaded.steps if threaded.end_code != 0 else threaded.steps // re * re  # a run's end is recorded
     assert threaded.data[-1, 0] == pytest.approx(last * s.dt)
     assert np.all(np.diff(threaded.data[:, 0]) > 0)  # no row left empty
+
+
+@pytest.mark.parametrize("pump_idle", [1 << 28, 1])
+def test_rows_through_many_short_chunks_and_shared_blocks(monkeypatch, pump_idle):
+    """Chunks of 5 steps in 4 logs: every log is filled, shared and freed hundreds of times while
+    the pump and the stepping thread claim its rows in blocks (of 2 entries here, of 3 in a log). With the pump quitting at once (pump_idle = 1: it finds nothing to do at its first
+    look) the stepping thread writes them all. The rows equal those written between the chunks."""
+    from sdhs import runner
+
+    if runner.cpu_split() is None:
+        pytest.skip("one CPU available: run_ideal has no row thread here")
+    s = build_system(load_scenario("paper", ["run.duration=1.2", "run.record_every=2"]))
+    single = None
+    with monkeypatch.context() as m:
+        m.setattr(runner, "cpu_split", lambda: None)
+        single = run_ideal(s)
+    monkeypatch.setattr(runner, "LOG_STEPS", 5)
+    monkeypatch.setattr(runner, "TAIL_STEPS", 1)
+    monkeypatch.setattr(runner, "PUMP_IDLE_SPINS", pump_idle)
+    monkeypatch.setattr(runner, "ROW_BLOCK", 2)
+    shared = run_ideal(s)
+    assert (shared.steps, shared.end_code) == (single.steps, single.end_code)
+    assert np.array_equal(shared.data, single.data)

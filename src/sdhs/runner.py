@@ -8,7 +8,6 @@ import os
 import queue
 import threading
 import time
-from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -18,14 +17,31 @@ import numpy as np
 from sdhs.config.loader import scenario_yaml
 from sdhs.dynamics import layout as L
 from sdhs.dynamics import outputs as O
-from sdhs.loops.ideal import END_NONFINITE, END_OK, NLOGW, fault_in, record_rows, simulate
+from sdhs.loops.ideal import (
+    CTL_PUMPING,
+    END_NONFINITE,
+    END_OK,
+    new_ctl,
+    drain,
+    fault_in,
+    free_log,
+    publish,
+    record_rows,
+    row_pump,
+    simulate,
+    stop_pump,
+)
 from sdhs.mechanism.kernel import ND
 from sdhs.system import System
 
 CHUNK_STEPS = 2000  #: steps per compiled call between progress updates (the HIL loop)
 LOG_STEPS = 1000  #: steps per chunk of the ideal loop (its rows are written while the next chunk runs)
 TAIL_STEPS = 50  #: the ideal loop's last chunks at most twice this
-N_LOGS = 2  #: chunk logs: the rows of one chunk are written while the next one is stepped
+N_LOGS = 4  #: chunk logs: the rows of a chunk are written while the next ones are stepped
+ROW_BLOCK = 64  #: log entries whose rows a thread claims at a time (about 20 us of rows)
+PUMP_IDLE_SPINS = 1 << 28  #: the row pump's longest wait for work (CPU pauses: ~3 s on the VM of docs/performance.md)
+WAIT_SPINS = 1 << 28  #: the stepping thread's longest wait for the pump's rows
+PUMP_START_S = 0.5  #: start-up's longest wait for the row pump to begin (the run goes on without)
 
 
 @dataclass
@@ -80,24 +96,31 @@ def load_kernels(system: System) -> None:
     ext = np.zeros(6)
     row = np.zeros((1, O.NCOL))
     O.fill_row(s.model, s.bp, s.mech.mtype, s.mech.mp, md, x, ext, 0.0, w.kbuf, w.xt, w.ws, w.wm, w.mws, w.xi, w.out, row[0])
-    log = _Log(1, 1)
-    simulate(s.model, s.integ, s.bp, s.mech.mtype, s.mech.mp, md, x, ext, 0, 0, s.dt, 1, *log.arrays(), *w.stepping())
-    record_rows(s.model, s.bp, s.mech.mtype, s.mech.mp, s.dt, 1, *log.arrays(), 0, 0, row, *w.recording())
+    logs = _Logs(1, 1, 1)
+    simulate(s.model, s.integ, s.bp, s.mech.mtype, s.mech.mp, md, x, ext, 0, 0, s.dt, 1, *logs.arrays(0), *w.stepping())
+    rows = (s.model, s.bp, s.mech.mtype, s.mech.mp, s.dt, 1, *logs.arrays(), row, *w.recording())
+    ctl = new_ctl(1, ROW_BLOCK)
+    free_log(ctl, 1, *rows)
+    publish(ctl, 0, 0, 0, 1)
+    drain(ctl, 1, *rows)
+    stop_pump(ctl)
+    row_pump(ctl, 1, *rows)
 
 
-class _Log:
-    """One chunk's log (sdhs.loops.ideal.simulate fills it, record_rows reads it): room for
-    n_log recorded states and n_steps + 1 discrete states."""
+class _Logs:
+    """The chunk logs (sdhs.loops.ideal.simulate fills one, record_rows reads it), stacked: room
+    for n_log recorded states and n_steps + 1 discrete states in each."""
 
-    def __init__(self, n_log: int, n_steps: int):
-        self.x = np.zeros((n_log, L.NX))
-        self.w = np.zeros((n_log, NLOGW))
-        self.k = np.zeros(n_log, dtype=np.int64)
-        self.md = np.zeros((n_steps + 1, ND))
-        self.md_at = np.zeros(n_steps + 1, dtype=np.int64)
+    def __init__(self, n_logs: int, n_log: int, n_steps: int):
+        self.x = np.zeros((n_logs, n_log, L.NX))
+        self.k = np.zeros((n_logs, n_log), dtype=np.int64)
+        self.md = np.zeros((n_logs, n_steps + 1, ND))
+        self.md_at = np.zeros((n_logs, n_steps + 1), dtype=np.int64)
 
-    def arrays(self):
-        return self.x, self.w, self.k, self.md, self.md_at
+    def arrays(self, j: int | None = None):
+        """Log j's arrays (x, k, md, md_at); all logs' (stacked) without j."""
+        a = (self.x, self.k, self.md, self.md_at)
+        return a if j is None else tuple(v[j] for v in a)
 
 
 def _current_cpu() -> int | None:
@@ -126,9 +149,9 @@ def cpu_split() -> tuple[set[int], set[int]] | None:
 
 def _chunks(n_steps: int):
     """Chunk lengths of a run: LOG_STEPS each, then halving down to TAIL_STEPS over the last
-    2 LOG_STEPS. A chunk's rows are written while the next chunk is stepped, and take about a
-    third of its time: halving keeps that so to the end, and the last chunk's rows, the only ones
-    not written while steps run, are few."""
+    2 LOG_STEPS. A chunk's rows are written while the next chunks are stepped and take about
+    0.6 of their stepping time; halving keeps the last chunk's rows, the only ones not written
+    while steps run (both threads share them), few."""
     left = n_steps
     while left > 0:
         if left >= 2 * LOG_STEPS:
@@ -144,20 +167,21 @@ def _chunks(n_steps: int):
 class _Job:
     """A call that the row thread or the caller runs, whichever claims it first."""
 
-    __slots__ = ("fn", "args", "claim", "done", "error")
+    __slots__ = ("fn", "args", "claim", "done", "error", "result")
 
     def __init__(self, fn, args):
         self.fn, self.args = fn, args
         self.claim = threading.Lock()
         self.done = threading.Event()
         self.error: BaseException | None = None
+        self.result = None
 
     def run_if_unclaimed(self, scratch) -> bool:
         """Run fn(*args, scratch) unless it is claimed; True if run here."""
         if not self.claim.acquire(blocking=False):
             return False
         try:
-            self.fn(*self.args, scratch)
+            self.result = self.fn(*self.args, scratch)
         except BaseException as e:  # handed to finish()'s caller
             self.error = e
         finally:
@@ -174,7 +198,8 @@ class _Job:
 
 
 class _RowThread:
-    """The thread that writes an ideal run's rows (it runs :class:`_Job` calls in order)."""
+    """The ideal run's second thread: it runs :class:`_Job` calls in order (the telemetry
+    buffer's page faults, then the row pump)."""
 
     def __init__(self, scratch):
         self.scratch = scratch  #: passed to each call it runs
@@ -206,44 +231,90 @@ class _RowThread:
 
 class IdealRun:
     """What an ideal run needs before its first step: the telemetry buffer with its pages
-    mapped, the two chunk logs, the scratch, the compiled kernels loaded and the row thread
-    started. Made during start-up (:func:`prepare_ideal`), used once by :func:`run_ideal`.
+    mapped, the chunk logs, the scratch, the compiled kernels loaded and, with two CPUs, the row
+    thread running the row pump (sdhs.loops.ideal.row_pump) on a CPU of its own. Made during
+    start-up (:func:`prepare_ideal`), used once by :func:`run_ideal`.
 
     Mapping the 9 MB of a 12 s run's telemetry is not free: a fresh page costs a fault, which
     on the 2-core VM of docs/performance.md took 2-6 ms for the paper run. The row thread maps
     them while this thread loads the kernels, so that start-up does not grow by it and the
-    steps do not pay it."""
+    steps do not pay it.
+
+    The two threads are kept apart from here to the run's end: this thread on the CPU it runs
+    on, the row thread on the others (the pump waits for work without sleeping, so the two must
+    not share a CPU; left alone, the scheduler tends to put both on one). Where that request is
+    refused, or with one CPU, there is no pump and the rows are written between the chunks.
+    This thread's CPU set is restored by :meth:`close`."""
 
     def __init__(self, system: System):
         s = self.system = system
         re = s.scenario.run.record_every
         self.rec = np.zeros((s.n_steps // re + 1, O.NCOL))
-        self.logs = tuple(_Log(LOG_STEPS // re + 1, LOG_STEPS) for _ in range(N_LOGS))
+        self.logs = _Logs(N_LOGS, LOG_STEPS // re + 1, LOG_STEPS)
+        self.ctl = new_ctl(N_LOGS, ROW_BLOCK)
         self.w = O.Workspace()  # the stepping's scratch
         self.wr = (O.Workspace(), O.Workspace())  # the rows' scratch: this thread's, the row thread's
-        self.rows = _RowThread(self.wr[1]) if cpu_split() is not None else None
+        self.rows: _RowThread | None = None
+        self.pump: _Job | None = None
+        self._mask: set[int] | None = None
+        split = cpu_split()
+        if split is not None:
+            self.rows = _RowThread(self.wr[1])
+            try:
+                mask = os.sched_getaffinity(0)
+                os.sched_setaffinity(self.rows.tid, split[1])
+                os.sched_setaffinity(0, split[0])
+                self._mask = mask
+            except OSError:  # no CPU of its own for the pump: rows between the chunks
+                self.rows.close()
+                self.rows = None
         faulted = self.rows.submit(self._fault_in_all) if self.rows is not None else None
         load_kernels(s)
         if faulted is None:
             self._fault_in_all(None)
         else:
             faulted.finish(None)
+            self.pump = self.rows.submit(self._pump)
+            # start-up, not the run, waits for the row thread to wake (40 us to a few ms here)
+            deadline = time.perf_counter() + PUMP_START_S
+            while self.ctl[CTL_PUMPING] == 0 and not self.pump.done.is_set() and time.perf_counter() < deadline:
+                time.sleep(1e-4)
 
     def _fault_in_all(self, _scratch):
         fault_in(self.rec)
-        for log in self.logs:
-            for a in log.arrays():
-                a.fill(0)
+        for a in self.logs.arrays():
+            a.fill(0)
 
-    def close(self):
+    def _pump(self, scratch: O.Workspace) -> int:
+        s = self.system
+        return row_pump(self.ctl, PUMP_IDLE_SPINS, s.model, s.bp, s.mech.mtype, s.mech.mp, s.dt,
+                        s.scenario.run.record_every, *self.logs.arrays(), self.rec, *scratch.recording())
+
+    def close(self) -> int:
+        """Stop the row pump and the row thread, give this thread its CPUs back; returns the
+        number of blocks of rows the pump wrote."""
+        n = 0
+        stop_pump(self.ctl)
+        if self.pump is not None:
+            self.pump.finish(self.wr[0])  # returns at once if the row thread never began it
+            n = self.pump.result or 0
+            self.pump = None
         if self.rows is not None:
             self.rows.close()
             self.rows = None
+        if self._mask is not None:
+            try:
+                os.sched_setaffinity(0, self._mask)
+            except OSError:
+                pass
+            self._mask = None
+        return n
 
 
 def prepare_ideal(system: System) -> IdealRun:
     """Start-up of an ideal run (:class:`IdealRun`); the command line calls it before it stops
-    its start-up clock."""
+    its start-up clock. :func:`run_ideal` closes it; one that is not run should be closed
+    (:meth:`IdealRun.close`), else its pump spins on the second CPU until PUMP_IDLE_SPINS."""
     return IdealRun(system)
 
 
@@ -251,82 +322,61 @@ def run_ideal(system: System, progress: Callable[[int, int], None] | None = None
               prepared: IdealRun | None = None) -> RunResult:
     """Run the ideal (full-digital) loop of a system; progress(steps_done, n_steps) between chunks.
 
-    The steps run in chunks (sdhs.loops.ideal.simulate, :func:`_chunks`). With two CPUs the
-    telemetry rows of each chunk are written (record_rows) on the row thread while the next chunk
-    is stepped, through two logs used in turn; when the row thread has not begun a chunk's rows by
-    the time its log is needed again, this thread writes them (:class:`_Job`). Both kernels run
-    without the GIL, and the garbage collector is off during the steps. The two threads are kept
-    apart for the run: this thread on the CPU it runs on, the row thread on the others (left
-    alone, the scheduler tends to wake the row thread on the stepping thread's CPU, and the two
-    then share it); this thread's CPU set is restored afterwards. ``wall_s`` covers both
-    kernels, from the first step to the last row written. ``prepared``: the run's start-up made
-    beforehand (:func:`prepare_ideal`), else made here.
+    The steps run in chunks (sdhs.loops.ideal.simulate, :func:`_chunks`), each into a free one
+    of the N_LOGS chunk logs, which is then published. The rows of published logs are written
+    (record_rows) in blocks by the row pump, when it runs (:class:`IdealRun`), while the next
+    chunks are stepped, and by this thread whenever it finds no free log for its next chunk and
+    after the last one (sdhs.loops.ideal: free_log, drain). Without the pump, this thread writes
+    them all, between the chunks. The kernels run without the GIL, and the garbage collector is
+    off during the steps. ``wall_s`` covers both kernels, from the first step to the last row
+    written; ``extra["row_blocks_by_row_thread"]`` counts the blocks of rows the pump wrote.
+    ``prepared``: the run's start-up made beforehand (:func:`prepare_ideal`), else made here.
     """
     s = system
     pr = prepared if prepared is not None else IdealRun(s)
     assert pr.system is s
     re = s.scenario.run.record_every
-    rec = pr.rec
-    w, wr, logs, rows = pr.w, pr.wr, pr.logs, pr.rows
+    rec, ctl, logs = pr.rec, pr.ctl, pr.logs
+    w, here = pr.w, pr.wr[0]
     x = s.x0.copy()
     md = s.mech.md0.copy()
     ext = np.zeros(6)
     O.fill_row(s.model, s.bp, s.mech.mtype, s.mech.mp, md, x, ext, 0.0, w.kbuf, w.xt, w.ws, w.wm, w.mws, w.xi, w.out, rec[0])
 
-    def rows_of(log: _Log, n_log: int, n_md: int, scratch: O.Workspace):
-        record_rows(s.model, s.bp, s.mech.mtype, s.mech.mp, s.dt, re, *log.arrays(), n_log, n_md, rec, *scratch.recording())
-
-    mask = None
-    split = cpu_split() if rows is not None else None
-    if split is not None:
-        try:  # an optimisation only: a refused request leaves both threads where they are
-            mask = os.sched_getaffinity(0)
-            os.sched_setaffinity(rows.tid, split[1])
-            os.sched_setaffinity(0, split[0])
-        except OSError:
-            pass
+    rows = (s.model, s.bp, s.mech.mtype, s.mech.mp, s.dt, re, *logs.arrays(), rec, *here.recording())
     k = 0
     chunk = 0
     code = END_OK
-    pending: deque[_Job] = deque()  # submitted row jobs, oldest first
     gc_was_on = gc.isenabled()
-    gc.disable()  # a collection holds the GIL for milliseconds, and the row thread waits for it
+    gc.disable()  # a collection holds the GIL for milliseconds: it would hold up this thread alone
     try:
         t0 = time.perf_counter()
         for n in _chunks(s.n_steps):
-            while len(pending) >= N_LOGS:
-                pending.popleft().finish(wr[0])  # the log this chunk uses is free again
-            log = logs[chunk % N_LOGS]
+            j = free_log(ctl, WAIT_SPINS, *rows)
+            if j < 0:
+                raise RuntimeError("ideal loop: no chunk log came free (the row thread stalled)")
             done, code, n_log, n_md = simulate(
-                s.model, s.integ, s.bp, s.mech.mtype, s.mech.mp, md, x, ext, k, n, s.dt, re, *log.arrays(), *w.stepping()
+                s.model, s.integ, s.bp, s.mech.mtype, s.mech.mp, md, x, ext, k, n, s.dt, re, *logs.arrays(j), *w.stepping()
             )
             k += done
+            publish(ctl, j, chunk, n_log, n_md)
             chunk += 1
-            if rows is not None:
-                pending.append(rows.submit(rows_of, log, n_log, n_md))
-            else:
-                rows_of(log, n_log, n_md, wr[0])
             if progress is not None:
                 progress(k, s.n_steps)
             if code != END_OK:
                 break
-        # the newest first: the row thread works through them oldest first, so the two meet
-        for job in reversed(pending):
-            job.finish(wr[0])
+        if not drain(ctl, WAIT_SPINS, *rows):
+            raise RuntimeError("ideal loop: the row thread did not finish its rows")
         wall = time.perf_counter() - t0
     finally:
         if gc_was_on:
             gc.enable()
-        pr.close()
-        if mask is not None:
-            try:
-                os.sched_setaffinity(0, mask)
-            except OSError:
-                pass
+        by_pump = pr.close()
     n_used = k // re + 1 + (1 if (code != END_OK and k % re) else 0)
     cols = O.column_names(s.mech.diss_names, s.mech.tel_names)
     return RunResult(
-        s, cols, rec[:n_used], k, code, end_reason(code, s.mech.info.get("end_reasons")), wall, {"md": md, "x": x}
+        s, cols, rec[:n_used], k, code, end_reason(code, s.mech.info.get("end_reasons")), wall,
+        {"md": md, "x": x, "row_blocks_by_row_thread": by_pump},
     )
 
 

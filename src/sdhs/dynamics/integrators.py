@@ -25,7 +25,7 @@ from numba import njit
 
 from sdhs.dynamics import layout as L
 from sdhs.math.fp import FAST
-from sdhs.dynamics.two_body import deriv, deriv_stage, normalize_state
+from sdhs.dynamics.two_body import all_finite, deriv, deriv_stage, normalize_state
 
 NSTAGE_MAX = 7
 
@@ -90,9 +90,10 @@ def _rk6(model, bp, mtype, mp, md, x, ext, dt, kbuf, xt, ws, wm, mws):
 
 @njit(cache=True, _nrt=False)
 def integrate_step(model, integ, bp, mtype, mp, md, x, ext, dt, kbuf, xt, ws, wm, mws):
-    """Advance x by one step dt in place with the chosen integrator, then renormalise."""
+    """Advance x by one step dt in place with the chosen integrator, then renormalise; returns
+    True if the new state is finite (as :func:`integrate_step_k1`)."""
     deriv(model, bp, mtype, mp, md, x, ext, ws, wm, mws, kbuf[0])
-    integrate_step_k1(model, integ, bp, mtype, mp, md, x, ext, dt, kbuf, xt, ws, wm, mws)
+    return integrate_step_k1(model, integ, bp, mtype, mp, md, x, ext, dt, kbuf, xt, ws, wm, mws)
 
 
 @njit(cache=True, _nrt=False, fastmath=FAST)
@@ -102,9 +103,17 @@ def integrate_step_k1(model, integ, bp, mtype, mp, md, x, ext, dt, kbuf, xt, ws,
     Both methods start with f at the step's initial state, which the ideal loop has already
     evaluated (for the mechanism's events and the telemetry row of that state, with the same md):
     it passes it on instead of evaluating it twice.
+
+    Returns True if the new state is finite (no NaN or infinity). The state is checked before its
+    quaternions are renormalised, while the vector stores of the update are still the latest
+    writes of x: a check after the renormalisation's scalar stores would load them before they
+    have left the store buffer, a stall of about 8 ns a step. The renormalisation keeps a finite
+    state finite when the norms it divides by are finite and not zero (checked as well).
     """
     if integ == L.RK6:
         _rk6(model, bp, mtype, mp, md, x, ext, dt, kbuf, xt, ws, wm, mws)
     else:
         _rk4(model, bp, mtype, mp, md, x, ext, dt, kbuf, xt, ws, wm, mws)
-    normalize_state(model, x)
+    finite = all_finite(x)
+    n = normalize_state(model, x)
+    return finite and n > 1e-300 and n < 1e300

@@ -79,14 +79,15 @@ class Workspace:
         self.mws = np.zeros(NWS)
         self.xi = np.zeros(L.NBODY)
         self.out = np.zeros(16)
+        self.ext = np.zeros(6)  #: the sensor's wrench: zero (the ideal loop has none)
 
     def stepping(self):
         """The scratch of sdhs.loops.ideal.simulate."""
         return self.kbuf, self.xt, self.ws, self.wm, self.mws
 
     def recording(self):
-        """The scratch of sdhs.loops.ideal.record_rows."""
-        return self.ws, self.wm, self.mws, self.xi, self.out
+        """The scratch of sdhs.loops.ideal.record_rows (and row_pump)."""
+        return self.kbuf, self.xt, self.ws, self.wm, self.mws, self.xi, self.out, self.ext
 
 
 @njit(cache=True, _nrt=False)
@@ -101,7 +102,7 @@ def fill_row(model, bp, mtype, mp, md, x, ext, t, kbuf, xt, ws, wm, mws, xi, out
 def record_row(model, bp, mtype, mp, md, x, t, stored, ws, wm, mws, xi, out, row):
     """:func:`fill_row` from an evaluation already made: ws, wm and mws as :func:`deriv_diag` left
     them for this x and md (relative kinematics, wrench, mechanism diagnostics), ``stored`` the
-    energy it returned. The run loop evaluates each accepted state once and records from that."""
+    energy it returned."""
     row[C_T] = t
     # wrench on B (in G, about B's centroid) is in ws[W_F:W_F+6] after deriv
     for i in range(6):

@@ -34,7 +34,14 @@ from numba import njit
 from sdhs.dynamics import layout as L
 from sdhs.math.fp import FAST
 from sdhs.math.rotations import R_to_quat, quat_normalize
-from sdhs.mechanism.kernel import MECH_PROBE_CONE, NAUX, mech_diagnostics, mech_eval, probe_cone_wrench_terms
+from sdhs.mechanism.kernel import (
+    MECH_PROBE_CONE,
+    NAUX,
+    mech_diagnostics,
+    mech_eval,
+    probe_cone_stage_terms,
+    probe_cone_wrench_terms,
+)
 
 EXTERNAL = -1  #: mtype for "wrench measured by the sensor, in ext"
 
@@ -59,9 +66,10 @@ W_T1 = 66  # temporaries 66..79
 M_RGB = 0
 
 
-# Helpers of the scalar path (deriv_diag, deriv_stage below). They are inlined: numba's calls
-# between compiled functions are not inlined by LLVM, and tuples returned from a call go through
-# memory. Every inlined copy costs compile time, so they are few and inlined in few places.
+# Helpers of the scalar path (deriv_diag, deriv_events, deriv_stage below). They are inlined:
+# numba's calls between compiled functions are not inlined by LLVM, and tuples returned from a
+# call go through memory. Every inlined copy costs compile time, so they are few and inlined in
+# few places.
 
 
 @njit(cache=True, inline="always")
@@ -434,8 +442,8 @@ def deriv(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx):
 def deriv_diag(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx):
     """:func:`deriv` (the same dx and stored energy, up to rounding: see above) that also
     leaves the mechanism's diagnostics in mws (:func:`sdhs.mechanism.kernel.mech_diagnostics`),
-    for the mechanism's update and telemetry of this state (the ideal loop's one evaluation of
-    an accepted state)."""
+    for the mechanism's update and telemetry of this state (outputs.fill_row, which the ideal
+    loop's rows are made with)."""
     if model == L.EXACT and mtype == MECH_PROBE_CONE:
         kin = _exact_kinematics(bp, x)
         _put_exact_kinematics(x, kin, ws, wm)
@@ -456,6 +464,21 @@ def deriv_diag(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx):
     return stored
 
 
+@njit(cache=True, _nrt=False, fastmath=FAST)
+def deriv_events(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx):
+    """:func:`deriv_diag` as the mechanism's events need it (the ideal loop's evaluation of an
+    accepted state, whose row the row thread makes from an evaluation of its own): the same dx,
+    stored energy and diagnostics in mws, but the exact model with the probe/cone leaves ws and
+    wm undefined (its update reads the diagnostics alone). The other cases are deriv_diag's."""
+    if model == L.EXACT and mtype == MECH_PROBE_CONE:
+        _A, _B, N, R, P, _T0, _T1, V, W, Q = _exact_kinematics(bp, x)
+        u, F, M = probe_cone_wrench_terms(mp, md, x[L.AUX : L.AUX + NAUX], Q, R, V, W, mws, dx[L.AUX : L.AUX + NAUX], True)
+        MA, MB, FN = _body_wrenches(bp, N, R, P, F, M)
+        _exact_rates(bp, x, MA, MB, FN, dx)
+        return u
+    return deriv_diag(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx)
+
+
 @njit(cache=True, inline="always")
 def deriv_stage(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx):
     """:func:`deriv` for an integrator's stage: the same dx and stored energy (up to rounding), but ws
@@ -471,7 +494,7 @@ def _exact_probe_cone_stage(bp, mp, md, x, mws, dx):
     """dx and the stored energy of the exact model with the probe/cone, on scalars, nothing else
     written (mws is the mechanism's scratch)."""
     _A, _B, N, R, P, _T0, _T1, V, W, Q = _exact_kinematics(bp, x)
-    u, F, M = probe_cone_wrench_terms(mp, md, x[L.AUX : L.AUX + NAUX], Q, R, V, W, mws, dx[L.AUX : L.AUX + NAUX], False)
+    u, F, M = probe_cone_stage_terms(mp, md, x[L.AUX : L.AUX + NAUX], Q, R, V, W, mws, dx[L.AUX : L.AUX + NAUX])
     MA, MB, FN = _body_wrenches(bp, N, R, P, F, M)
     _exact_rates(bp, x, MA, MB, FN, dx)
     return u
@@ -530,12 +553,12 @@ def _exact_rates(bp, x, MA, MB, FN, dx):
 
 @njit(cache=True, _nrt=False)
 def normalize_state(model, x):
-    """Keep the quaternions unit (after each step)."""
+    """Keep the quaternions unit (after each step); returns the smallest norm they had."""
     if model == L.EXACT:
-        quat_normalize(x[L.XA_Q : L.XA_Q + 4])
-        quat_normalize(x[L.XB_Q : L.XB_Q + 4])
-    else:
-        quat_normalize(x[L.XP_QA : L.XP_QA + 4])
+        na = quat_normalize(x[L.XA_Q : L.XA_Q + 4])
+        nb = quat_normalize(x[L.XB_Q : L.XB_Q + 4])
+        return min(na, nb)
+    return quat_normalize(x[L.XP_QA : L.XP_QA + 4])
 
 
 @njit(cache=True, _nrt=False)

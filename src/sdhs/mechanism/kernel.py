@@ -52,6 +52,8 @@ import math
 
 from numba import njit
 
+from sdhs.math.fp import FAST
+
 from sdhs.mechanism.buffer6 import buffer6_eval
 from sdhs.mechanism.plane_contact import plane_core, plane_telemetry, plane_update
 from sdhs.mechanism.probe_cone import probe_cone_telemetry, probe_cone_terms, probe_cone_update
@@ -212,6 +214,30 @@ def probe_cone_wrench_terms(mp, md, aux, p_GB_G, R_GB, v_GB_G, w_GB_G, ws, out_d
         u, f0, f1, f2, m0, m1, m2 = probe_cone_terms(
             mp, md, aux, px, py, pz, r0, r1, r2, r3, r4, r5, r6, r7, r8, vx, vy, vz, wx, wy, wz, ws, out_daux, 0, False
         )
+    o0, o1, o2, o3, o4, o5 = wrench_on_b_tuple(q_on_B, R_GB, px, py, pz, f0, f1, f2, m0, m1, m2)
+    return u, (o0, o1, o2), (o3, o4, o5)
+
+
+# The RK stages' copy of the probe/cone kernel, compiled into the stage (two_body's scalar path):
+# the call's 21 scalar arguments and 7 results would go through the stack, on the stage's
+# critical path (about 4 ns a stage). One copy only: numba inlines before it prunes branches, so
+# it is called from nowhere else (an inlined call in a pruned branch costs its compile time too).
+_probe_cone_terms_inl = njit(cache=True, inline="always", _nrt=False, fastmath=FAST)(probe_cone_terms.py_func)
+
+
+@njit(cache=True, inline="always")
+def probe_cone_stage_terms(mp, md, aux, p_GB_G, R_GB, v_GB_G, w_GB_G, ws, out_daux):
+    """:func:`probe_cone_wrench_terms` without diagnostics, with the kernel compiled in (for the
+    RK stages)."""
+    q_on_B = mp[0] > 0.0
+    (px, py, pz, r0, r1, r2, r3, r4, r5, r6, r7, r8, vx, vy, vz, wx, wy, wz) = pose_of_q_in_c_tuples(
+        q_on_B, p_GB_G, R_GB, v_GB_G, w_GB_G
+    )
+    for i in range(NAUX):
+        out_daux[i] = 0.0
+    u, f0, f1, f2, m0, m1, m2 = _probe_cone_terms_inl(
+        mp, md, aux, px, py, pz, r0, r1, r2, r3, r4, r5, r6, r7, r8, vx, vy, vz, wx, wy, wz, ws, out_daux, 0, False
+    )
     o0, o1, o2, o3, o4, o5 = wrench_on_b_tuple(q_on_B, R_GB, px, py, pz, f0, f1, f2, m0, m1, m2)
     return u, (o0, o1, o2), (o3, o4, o5)
 

@@ -688,6 +688,9 @@ def _fail(mp, md, phase, code, t):
 @njit(cache=True, inline="always")
 def probe_cone_update(mp, md, aux, ws, t):
     """Phase logic after an accepted step at time t (ws holds probe_cone_core's diagnostics)."""
+    # md is written only where a value changes: the loop compares md before and after (to
+    # re-evaluate the state when it changed), and a load of md right after a store to it waits
+    # for the store to leave the store buffer
     phase = int(md[MD_PHASE])
     # onset speeds of the Hunt-Crossley damping, per contact
     for k in range(NSEG + 1):
@@ -696,7 +699,7 @@ def probe_cone_update(mp, md, aux, ws, t):
         if dlt > 0.0:
             if md[MD_V0 + k] <= 0.0:
                 md[MD_V0 + k] = ddt if ddt > 1e-12 else 1e-12
-        else:
+        elif md[MD_V0 + k] != 0.0:
             md[MD_V0 + k] = 0.0
     if phase >= PHASE_BOUNCED_OFF:
         return END_NONE
@@ -754,7 +757,8 @@ def probe_cone_update(mp, md, aux, ws, t):
             and ws[WS_DIAG + G_WP] <= mp[P_AW]
         )
         if not ok:
-            md[MD_ALIGN_SINCE] = -1.0
+            if md[MD_ALIGN_SINCE] != -1.0:
+                md[MD_ALIGN_SINCE] = -1.0
         elif md[MD_ALIGN_SINCE] < 0.0:
             md[MD_ALIGN_SINCE] = t
         if ok and t - md[MD_ALIGN_SINCE] >= mp[P_AHOLD] - 1e-12:
