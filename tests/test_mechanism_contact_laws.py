@@ -203,9 +203,10 @@ def _np_normal(cl, delta, ddot, v0):
     delta=st.floats(-1e-2, 2e-2),
     ddot=st.floats(-2.0, 2.0),
     v0=st.floats(0.0, 1.0),
+    n=st.sampled_from([1.5, 1.0, 1.3, 2.2]),  # 1.5 takes delta sqrt(delta), the others pow
 )
-def test_normal_force_never_pulls_and_dissipates(law, delta, ddot, v0):
-    cl = CL.law_block(law, 1e6, 1.5, 3e3, 0.4, "flores", 0.01, 0.3, 0.01)
+def test_normal_force_never_pulls_and_dissipates(law, delta, ddot, v0, n):
+    cl = CL.law_block(law, 1e6, n, 3e3, 0.4, "flores", 0.01, 0.3, 0.01)
     fn, u, p = CL.normal_force(cl, 0, delta, ddot, v0)
     assert fn >= 0.0 and u >= 0.0 and p >= -1e-9 * (1 + abs(fn * ddot))
     ref = _np_normal(cl, delta, ddot, v0)

@@ -41,6 +41,7 @@ N_LOGS = 4  #: chunk logs: the rows of a chunk are written while the next ones a
 ROW_BLOCK = 64  #: log entries whose rows a thread claims at a time (about 20 us of rows)
 PUMP_IDLE_SPINS = 1 << 28  #: the row pump's longest wait for work (CPU pauses: ~3 s on the VM of docs/performance.md)
 WAIT_SPINS = 1 << 28  #: the stepping thread's longest wait for the pump's rows
+WARM_STEPS = 100  #: steps start-up takes on a copy of the initial state (about 50 us)
 PUMP_START_S = 0.5  #: start-up's longest wait for the row pump to begin (the run goes on without)
 
 
@@ -270,6 +271,7 @@ class IdealRun:
                 self.rows = None
         faulted = self.rows.submit(self._fault_in_all) if self.rows is not None else None
         load_kernels(s)
+        self._warm_up()
         if faulted is None:
             self._fault_in_all(None)
         else:
@@ -279,6 +281,16 @@ class IdealRun:
             deadline = time.perf_counter() + PUMP_START_S
             while self.ctl[CTL_PUMPING] == 0 and not self.pump.done.is_set() and time.perf_counter() < deadline:
                 time.sleep(1e-4)
+
+    def _warm_up(self):
+        """WARM_STEPS steps from a copy of the initial state, with the run's own scratch: a
+        process's first steps run from cold caches (code, branch history, scratch)."""
+        s = self.system
+        if WARM_STEPS <= 0:
+            return
+        logs = _Logs(1, WARM_STEPS + 1, WARM_STEPS)
+        simulate(s.model, s.integ, s.bp, s.mech.mtype, s.mech.mp, s.mech.md0.copy(), s.x0.copy(), np.zeros(6), 0,
+                 WARM_STEPS, s.dt, 1, *logs.arrays(0), *self.w.stepping())
 
     def _fault_in_all(self, _scratch):
         fault_in(self.rec)

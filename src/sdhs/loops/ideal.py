@@ -34,8 +34,8 @@ import numpy as np
 from numba import njit
 
 from sdhs.dynamics.integrators import integrate_step_k1
-from sdhs.dynamics.outputs import fill_row
-from sdhs.dynamics.two_body import M_RGB, W_PGB, W_VGB, W_WGB, deriv_events
+from sdhs.dynamics.outputs import record_row
+from sdhs.dynamics.two_body import M_RGB, W_PGB, W_VGB, W_WGB, deriv_diag, deriv_events
 from sdhs.dynamics import layout as L
 from sdhs.loops.sync import compare_swap, load_acquire, spin_pause, store_release
 from sdhs.math.fp import FAST
@@ -152,7 +152,7 @@ def record_rows(model, bp, mtype, mp, dt, rec_every, log_x, log_k, chg_md, chg_a
     Entry i (step k = log_k[i]) goes to row k // rec_every, or the row after it when k is not
     a multiple of rec_every (the step that ended a run between two recorded steps). A row beyond
     rec's end is skipped. The row is that of the logged state with the entry's md (the last of
-    chg_md[0:n_chg] valid at i), evaluated here (fill_row, with this thread's scratch).
+    chg_md[0:n_chg] valid at i), evaluated here (as outputs.fill_row, with this thread's scratch).
     """
     c = 0
     for i in range(i0, i1):
@@ -161,7 +161,11 @@ def record_rows(model, bp, mtype, mp, dt, rec_every, log_x, log_k, chg_md, chg_a
         k = log_k[i]
         r = k // rec_every if k % rec_every == 0 else k // rec_every + 1
         if r < rec.shape[0]:
-            fill_row(model, bp, mtype, mp, chg_md[c], log_x[i], ext, k * dt, kbuf, xt, ws, wm, mws, xi, out, rec[r])
+            # outputs.fill_row, its two calls made here (one call fewer per row, ~8 % of a row)
+            x = log_x[i]
+            md = chg_md[c]
+            stored = deriv_diag(model, bp, mtype, mp, md, x, ext, ws, wm, mws, kbuf[0])
+            record_row(model, bp, mtype, mp, md, x, k * dt, stored, ws, wm, mws, xi, out, rec[r])
 
 
 @njit(cache=True, nogil=True, _nrt=False)

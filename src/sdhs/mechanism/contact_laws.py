@@ -167,7 +167,8 @@ def normal_force(mp, o, delta, delta_dot, v0):
         f = f_el + mp[o + CL_C] * delta_dot
     else:
         n = mp[o + CL_N]
-        dn = delta**n
+        # the usual exponent (Hertz, the default) without pow's call: sqrt is one instruction
+        dn = delta * math.sqrt(delta) if n == 1.5 else delta**n
         f_el = k * dn
         u = f_el * delta / (n + 1.0)
         vref = v0 if v0 > 0.0 else delta_dot
