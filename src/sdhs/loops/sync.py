@@ -81,7 +81,8 @@ def compare_swap(typingctx, arr, idx, expected, new):
 def spin_pause(typingctx):
     def codegen(context, builder, sig, args):
         if _X86:  # elsewhere nothing: the wait loop's atomic load alone keeps it correct
-            fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.VoidType(), []), "llvm.x86.sse2.pause")
+            fnty = ir.FunctionType(ir.VoidType(), [])
+            fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.x86.sse2.pause")
             builder.call(fn, [])
         return context.get_dummy_value()
 
