@@ -36,9 +36,9 @@ from sdhs.system import System
 
 CHUNK_STEPS = 2000  #: steps per compiled call between progress updates (the HIL loop)
 LOG_STEPS = 1000  #: steps per chunk of the ideal loop (its rows are written while the next chunk runs)
-TAIL_STEPS = 50  #: the ideal loop's last chunks at most twice this
+TAIL_STEPS = 16  #: the ideal loop's last chunks at most twice this
 N_LOGS = 4  #: chunk logs: the rows of a chunk are written while the next ones are stepped
-ROW_BLOCK = 64  #: log entries whose rows a thread claims at a time (about 20 us of rows)
+ROW_BLOCK = 32  #: log entries whose rows a thread claims at a time (about 8 us of rows)
 PUMP_IDLE_SPINS = 1 << 28  #: the row pump's longest wait for work (CPU pauses: ~3 s on the VM of docs/performance.md)
 WAIT_SPINS = 1 << 28  #: the stepping thread's longest wait for the pump's rows
 WARM_STEPS = 100  #: steps start-up takes on a copy of the initial state (about 50 us)
