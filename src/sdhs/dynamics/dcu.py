@@ -24,12 +24,12 @@ from numba import njit
 
 from sdhs.dynamics.integrators import integrate_step
 from sdhs.dynamics.outputs import location_q
-from sdhs.dynamics.two_body import EXTERNAL, all_finite
+from sdhs.dynamics.two_body import EXTERNAL
 
 
 
 @njit(cache=True, _nrt=False)
 def dcu_step(model, integ, bp, x, wrench_S, dt, kbuf, xt, ws, wm, mws, out_q):
-    integrate_step(model, integ, bp, EXTERNAL, bp, bp, x, wrench_S, dt, kbuf, xt, ws, wm, mws)
+    finite = integrate_step(model, integ, bp, EXTERNAL, bp, bp, x, wrench_S, dt, kbuf, xt, ws, wm, mws)
     location_q(model, bp, x, ws, wm, out_q)
-    return all_finite(x)
+    return finite
