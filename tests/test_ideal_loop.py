@@ -17,6 +17,7 @@ from sdhs import build_system, load_scenario, run_ideal
 from sdhs.dynamics import layout as L
 from sdhs.dynamics import outputs as O
 from sdhs.dynamics.two_body import M_RGB, W_PGB, W_VGB, W_WGB, deriv, deriv_stage, normalize_state, relative_kinematics
+from sdhs.loops.ideal import CTL_PUMPING
 from sdhs.mechanism import probe_cone as PC
 from sdhs.mechanism.kernel import NAUX, NTEL, mech_telemetry, mech_update
 
@@ -147,10 +148,13 @@ def test_rows_on_a_second_thread_equal_rows_between_chunks(monkeypatch, sets):
     the same rows to the bit, also when the run ends between two recorded steps."""
     from sdhs import runner
 
-    if runner.cpu_split() is None:
-        pytest.skip("one CPU available: run_ideal has no row thread here")
     s = build_system(load_scenario("paper", sets))
-    threaded = run_ideal(s)
+    pr = runner.prepare_ideal(s)
+    if pr.pump is None:
+        pr.close()
+        pytest.skip("no row pump here (one CPU, or the CPU affinity request refused)")
+    assert pr.ctl[CTL_PUMPING] == 1  # start-up waited for it
+    threaded = run_ideal(s, None, pr)
     assert threaded.extra["row_blocks_by_row_thread"] > 0
     monkeypatch.setattr(runner, "cpu_split", lambda: None)
     single = run_ideal(s)
@@ -167,14 +171,14 @@ def test_rows_on_a_second_thread_equal_rows_between_chunks(monkeypatch, sets):
 @pytest.mark.parametrize("pump_idle", [1 << 28, 1])
 def test_rows_through_many_short_chunks_and_shared_blocks(monkeypatch, pump_idle):
     """Chunks of 5 steps in 4 logs: every log is filled, shared and freed hundreds of times while
-    the pump and the stepping thread claim its rows in blocks (of 2 entries here, of 3 in a log). With the pump quitting at once (pump_idle = 1: it finds nothing to do at its first
-    look) the stepping thread writes them all. The rows equal those written between the chunks."""
+    the pump and the stepping thread claim its rows in blocks (of 2 entries here, 3 in a log).
+    With the pump quitting at once (pump_idle = 1: it finds nothing to do at its first look) the
+    stepping thread writes them all. The rows equal those written between the chunks."""
     from sdhs import runner
 
     if runner.cpu_split() is None:
         pytest.skip("one CPU available: run_ideal has no row thread here")
     s = build_system(load_scenario("paper", ["run.duration=1.2", "run.record_every=2"]))
-    single = None
     with monkeypatch.context() as m:
         m.setattr(runner, "cpu_split", lambda: None)
         single = run_ideal(s)
