@@ -448,7 +448,7 @@ def deriv_diag(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx):
         kin = _exact_kinematics(bp, x)
         _put_exact_kinematics(x, kin, ws, wm)
         _A, _B, N, R, P, _T0, _T1, V, W, Q = kin
-        u, F, M = probe_cone_wrench_terms(mp, md, x[L.AUX : L.AUX + NAUX], Q, R, V, W, mws, dx[L.AUX : L.AUX + NAUX], True)
+        u, F, M = probe_cone_wrench_terms(mp, md, x[L.AUX : L.AUX + NAUX], Q, R, V, W, mws, dx[L.AUX : L.AUX + NAUX])
         for i in range(3):
             ws[W_F + i] = F[i]
             ws[W_M + i] = M[i]
@@ -472,7 +472,7 @@ def deriv_events(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx):
     wm undefined (its update reads the diagnostics alone). The other cases are deriv_diag's."""
     if model == L.EXACT and mtype == MECH_PROBE_CONE:
         _A, _B, N, R, P, _T0, _T1, V, W, Q = _exact_kinematics(bp, x)
-        u, F, M = probe_cone_wrench_terms(mp, md, x[L.AUX : L.AUX + NAUX], Q, R, V, W, mws, dx[L.AUX : L.AUX + NAUX], True)
+        u, F, M = probe_cone_wrench_terms(mp, md, x[L.AUX : L.AUX + NAUX], Q, R, V, W, mws, dx[L.AUX : L.AUX + NAUX])
         MA, MB, FN = _body_wrenches(bp, N, R, P, F, M)
         _exact_rates(bp, x, MA, MB, FN, dx)
         return u

@@ -199,16 +199,18 @@ def _oldest_open(ctl, n_logs):
 def _write_block(ctl, j, model, bp, mtype, mp, dt, rec_every, logs_x, logs_k, logs_md, logs_at, rec,
                  kbuf, xt, ws, wm, mws, xi, out, ext):
     """Claim the next ctl[CTL_BLOCK] entries of log j and write their rows; the thread that
-    writes the log's last rows frees it. False if all its entries were claimed already."""
+    writes the log's last rows frees it. Returns 1 if it wrote a block, 0 if all the log's
+    entries were claimed already, -1 if the other thread claimed the block first or the log
+    holds another chunk now (look again)."""
     o = CTL_SLOT + CTL_STRIDE * j
     cur = load_acquire(ctl, o + F_NEXT)
     n = ctl[o + F_N]  # of cur's chunk, or of a later one (then the swap below fails)
     i0 = cur & ENTRY_MASK
     if i0 >= n:
-        return False
+        return 0
     i1 = min(i0 + ctl[CTL_BLOCK], n)
     if compare_swap(ctl, o + F_NEXT, cur, cur - i0 + i1) != cur:
-        return True  # the other thread claimed them first, or the log holds another chunk now: look again
+        return -1
     record_rows(model, bp, mtype, mp, dt, rec_every, logs_x[j], logs_k[j], logs_md[j], logs_at[j], i0, i1,
                 ctl[o + F_NCHG], rec, kbuf, xt, ws, wm, mws, xi, out, ext)
     while True:
@@ -217,7 +219,12 @@ def _write_block(ctl, j, model, bp, mtype, mp, dt, rec_every, logs_x, logs_k, lo
             break
     if d + (i1 - i0) == n:
         store_release(ctl, o + F_STATE, LOG_FREE)
-    return True
+    return 1
+
+
+@njit(cache=True, inline="always")
+def _is_free(ctl, j):
+    return load_acquire(ctl, CTL_SLOT + CTL_STRIDE * j + F_STATE) == LOG_FREE
 
 
 @njit(cache=True, nogil=True, _nrt=False)
@@ -230,11 +237,11 @@ def free_log(ctl, max_spins, model, bp, mtype, mp, dt, rec_every, logs_x, logs_k
     spins = 0
     while spins < max_spins:
         for j in range(n_logs):
-            if load_acquire(ctl, CTL_SLOT + CTL_STRIDE * j + F_STATE) == LOG_FREE:
+            if _is_free(ctl, j):
                 return j
         j = _oldest_open(ctl, n_logs)
-        if j < 0 or not _write_block(ctl, j, model, bp, mtype, mp, dt, rec_every, logs_x, logs_k, logs_md, logs_at,
-                                     rec, kbuf, xt, ws, wm, mws, xi, out, ext):
+        if j < 0 or _write_block(ctl, j, model, bp, mtype, mp, dt, rec_every, logs_x, logs_k, logs_md, logs_at,
+                                 rec, kbuf, xt, ws, wm, mws, xi, out, ext) == 0:
             spin_pause()
             spins += 1
     return -1
@@ -255,7 +262,7 @@ def drain(ctl, max_spins, model, bp, mtype, mp, dt, rec_every, logs_x, logs_k, l
             continue
         free = True
         for i in range(n_logs):
-            free = free and load_acquire(ctl, CTL_SLOT + CTL_STRIDE * i + F_STATE) == LOG_FREE
+            free = free and _is_free(ctl, i)
         if free:
             return True
         spin_pause()  # the pump writes the last block
@@ -283,9 +290,13 @@ def row_pump(ctl, max_idle, model, bp, mtype, mp, dt, rec_every, logs_x, logs_k,
     store_release(ctl, CTL_PUMPING, 1)
     while load_acquire(ctl, CTL_STOP) == 0 and idle < max_idle:
         j = _oldest_open(ctl, n_logs)
-        if j >= 0 and _write_block(ctl, j, model, bp, mtype, mp, dt, rec_every, logs_x, logs_k, logs_md, logs_at,
-                                   rec, kbuf, xt, ws, wm, mws, xi, out, ext):
+        got = 0
+        if j >= 0:
+            got = _write_block(ctl, j, model, bp, mtype, mp, dt, rec_every, logs_x, logs_k, logs_md, logs_at,
+                               rec, kbuf, xt, ws, wm, mws, xi, out, ext)
+        if got > 0:
             blocks += 1
+        if got != 0:  # a block written, or one lost to the other thread: look again at once
             idle = 0
         else:
             spin_pause()

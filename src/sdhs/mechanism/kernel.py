@@ -185,35 +185,29 @@ def _probe_cone_eval(mp, md, aux, p_GB_G, R_GB, v_GB_G, w_GB_G, ws, out_w, out_d
 
 
 @njit(cache=True, inline="always")
-def probe_cone_wrench_terms(mp, md, aux, p_GB_G, R_GB, v_GB_G, w_GB_G, ws, out_daux, diag):
-    """The probe/cone's mech_eval on tuples: B's pose and twist relative to G as (p_GB_G (3),
-    R_GB (9, row-major), v_GB_G (3), w_GB_G (3)) in; (U, F_B_G (3), M_B_G (3)) out and d aux/dt
-    into out_daux, the same numbers as :func:`mech_eval`, to the bit (the same kernel). With
-    ``diag`` (a constant at each call) also the diagnostics into ws, as :func:`mech_diagnostics`.
-    For the dynamics' scalar path (two_body.deriv_diag, two_body.deriv_stage).
+def probe_cone_wrench_terms(mp, md, aux, p_GB_G, R_GB, v_GB_G, w_GB_G, ws, out_daux):
+    """The probe/cone's mech_eval on tuples, with its diagnostics: B's pose and twist relative to
+    G as (p_GB_G (3), R_GB (9, row-major), v_GB_G (3), w_GB_G (3)) in; (U, F_B_G (3), M_B_G (3))
+    out, d aux/dt into out_daux and the diagnostics into ws, the same numbers as
+    :func:`mech_eval` and :func:`mech_diagnostics`, to the bit (the same kernel). For the
+    dynamics' scalar path (two_body.deriv_diag, two_body.deriv_events; its RK stages, without
+    diagnostics, take :func:`probe_cone_stage_terms`).
 
-    The kernel is called exactly as mech_eval calls it (without diagnostics) or as
-    mech_diagnostics does (with them: d aux/dt into ws[WS_DAUX:], then copied), so that numba,
-    which compiles one version of it per set of constant arguments, compiles no third one.
+    The kernel is called exactly as mech_diagnostics calls it (d aux/dt into ws[WS_DAUX:], then
+    copied), so that numba, which compiles one version of it per set of constant arguments,
+    compiles no third one.
     """
     q_on_B = mp[0] > 0.0
     (px, py, pz, r0, r1, r2, r3, r4, r5, r6, r7, r8, vx, vy, vz, wx, wy, wz) = pose_of_q_in_c_tuples(
         q_on_B, p_GB_G, R_GB, v_GB_G, w_GB_G
     )
-    if diag:
-        for i in range(NAUX):
-            ws[WS_DAUX + i] = 0.0
-        u, f0, f1, f2, m0, m1, m2 = probe_cone_terms(
-            mp, md, aux, px, py, pz, r0, r1, r2, r3, r4, r5, r6, r7, r8, vx, vy, vz, wx, wy, wz, ws, ws, WS_DAUX, True
-        )
-        for i in range(NAUX):
-            out_daux[i] = ws[WS_DAUX + i]
-    else:
-        for i in range(NAUX):
-            out_daux[i] = 0.0
-        u, f0, f1, f2, m0, m1, m2 = probe_cone_terms(
-            mp, md, aux, px, py, pz, r0, r1, r2, r3, r4, r5, r6, r7, r8, vx, vy, vz, wx, wy, wz, ws, out_daux, 0, False
-        )
+    for i in range(NAUX):
+        ws[WS_DAUX + i] = 0.0
+    u, f0, f1, f2, m0, m1, m2 = probe_cone_terms(
+        mp, md, aux, px, py, pz, r0, r1, r2, r3, r4, r5, r6, r7, r8, vx, vy, vz, wx, wy, wz, ws, ws, WS_DAUX, True
+    )
+    for i in range(NAUX):
+        out_daux[i] = ws[WS_DAUX + i]
     o0, o1, o2, o3, o4, o5 = wrench_on_b_tuple(q_on_B, R_GB, px, py, pz, f0, f1, f2, m0, m1, m2)
     return u, (o0, o1, o2), (o3, o4, o5)
 
@@ -227,8 +221,8 @@ _probe_cone_terms_inl = njit(cache=True, inline="always", _nrt=False, fastmath=F
 
 @njit(cache=True, inline="always")
 def probe_cone_stage_terms(mp, md, aux, p_GB_G, R_GB, v_GB_G, w_GB_G, ws, out_daux):
-    """:func:`probe_cone_wrench_terms` without diagnostics, with the kernel compiled in (for the
-    RK stages)."""
+    """:func:`probe_cone_wrench_terms` without diagnostics (d aux/dt straight into out_daux), with
+    the kernel compiled in (for the RK stages)."""
     q_on_B = mp[0] > 0.0
     (px, py, pz, r0, r1, r2, r3, r4, r5, r6, r7, r8, vx, vy, vz, wx, wy, wz) = pose_of_q_in_c_tuples(
         q_on_B, p_GB_G, R_GB, v_GB_G, w_GB_G
