@@ -38,51 +38,62 @@ def _median_us(fn, n_steps, repeats=7):
     return statistics.median(times)
 
 
+def _dcu_model():
+    """The Model and a Data of the bench's two bodies (the inertias of free-flight-example; A's
+    static frame 2 m ahead of A, plate 0.3 m and sensor 0.5 m ahead of B), B 1.5 m from A, A
+    spinning."""
+    from sdhs.config.loader import load_scenario
+    from sdhs.dynamics.state import XA_Q, XA_W, XB_P, XB_Q
+    from sdhs.model import build_model, make_data
+
+    spec = load_scenario("free-flight-example", [
+        f"active.mass={MA}", f"passive.mass={MB}", "active.static_frame.p_A=[2.0, 0, 0]",
+        "passive.plate=[0.3, 0, 0]", "passive.sensor.p_B=[0.5, 0, 0]", f"run.step={DT}", "run.integrator=rk4",
+    ])  # fmt: skip
+    m = build_model(spec)
+    d = make_data(m)
+    x = d.x
+    x[:] = 0.0
+    x[XA_Q] = x[XB_Q] = 1.0
+    x[XB_P] = 1.5
+    x[XA_W : XA_W + 3] = [0.01, -0.02, 0.03]
+    return m, d
+
+
 def ours(n_steps=20000):
-    from sdhs.dynamics import layout as L
-    from sdhs.dynamics.dcu import dcu_step
-    from sdhs.dynamics.outputs import Workspace
-    from sdhs.dynamics.params import BodyGeometry, SpacecraftParams, body_params
+    """sdhs.units.dcu.dcu_step in a compiled loop (as the in-process HIL loop calls it)."""
     from numba import njit
 
-    geom = BodyGeometry(np.array([2.0, 0, 0]), np.array([1.0, 0, 0, 0]), np.array([0.3, 0, 0]), np.array([0.5, 0, 0]), np.array([1.0, 0, 0, 0]))
-    bp = body_params(SpacecraftParams(MA, JA), SpacecraftParams(MB, JB), geom)
-    x = np.zeros(L.NX)
-    x[L.XA_Q] = x[L.XB_Q] = 1.0
-    x[L.XB_P] = 1.5
-    x[L.XA_W : L.XA_W + 3] = [0.01, -0.02, 0.03]
-    w = Workspace()
+    from sdhs.units.dcu import dcu_step
+
+    m, d = _dcu_model()
     q = np.zeros(6)
 
     @njit(cache=False)
-    def loop(n, x, bp, wr, kbuf, xt, ws, wm, mws, q):
+    def loop(n, m, d, wr, q):
         for _ in range(n):
-            dcu_step(L.EXACT, L.RK4, bp, x, wr, DT, kbuf, xt, ws, wm, mws, q)
+            dcu_step(m, d, wr, q)
 
     def run(n):
-        loop(n, x, bp, WRENCH_S, w.kbuf, w.xt, w.ws, w.wm, w.mws, q)
+        loop(n, m, d, WRENCH_S, q)
 
     return _median_us(run, n_steps)
 
 
-def ours_per_call(n_steps=20000):
-    """The same kernel called once per step from Python (as the realtime DCU does)."""
-    from sdhs.dynamics import layout as L
-    from sdhs.dynamics.dcu import dcu_step
-    from sdhs.dynamics.outputs import Workspace
-    from sdhs.dynamics.params import BodyGeometry, SpacecraftParams, body_params
+def ours_per_call(n_steps=20000, typed_once=True):
+    """The same kernel called once per step from Python: through its entry point typed once for
+    the Model and Data (sdhs.units.entry, as the realtime DCU calls its tick), or, with
+    ``typed_once=False``, through numba's dispatcher, which types every argument on every call."""
+    from sdhs.units.dcu import dcu_step
+    from sdhs.units.entry import entry_point
 
-    geom = BodyGeometry(np.array([2.0, 0, 0]), np.array([1.0, 0, 0, 0]), np.array([0.3, 0, 0]), np.array([0.5, 0, 0]), np.array([1.0, 0, 0, 0]))
-    bp = body_params(SpacecraftParams(MA, JA), SpacecraftParams(MB, JB), geom)
-    x = np.zeros(L.NX)
-    x[L.XA_Q] = x[L.XB_Q] = 1.0
-    x[L.XB_P] = 1.5
-    w = Workspace()
+    m, d = _dcu_model()
     q = np.zeros(6)
+    call = entry_point(dcu_step, m, d, WRENCH_S, q) if typed_once else dcu_step
 
     def run(n):
         for _ in range(n):
-            dcu_step(0, 0, bp, x, WRENCH_S, DT, w.kbuf, w.xt, w.ws, w.wm, w.mws, q)
+            call(m, d, WRENCH_S, q)
 
     return _median_us(run, n_steps)
 
@@ -193,6 +204,7 @@ def run() -> dict:
     r = {
         "ours_us": ours(),
         "ours_per_python_call_us": ours_per_call(),
+        "ours_per_dispatched_call_us": ours_per_call(typed_once=False),
         "numpy_reference_us": reference(),
         "mujoco_us": None,
         "mujoco_rollout_us": None,
@@ -213,7 +225,8 @@ def report(r: dict) -> str:
     lines = [
         "DCU step (RK4 two-body + wrench transfer + location q), median us/step",
         f"  sdhs compiled (loop in numba)        {r['ours_us']:9.3f}",
-        f"  sdhs compiled (one call per step)    {r['ours_per_python_call_us']:9.3f}",
+        f"  sdhs compiled (one call per step)    {r['ours_per_python_call_us']:9.3f}   (entry point typed once, as the units)",
+        f"  sdhs compiled (one dispatched call)  {r['ours_per_dispatched_call_us']:9.3f}   (numba types the Model and Data per call)",
         f"  plain NumPy/SciPy reference          {r['numpy_reference_us']:9.1f}   ratio {r['reference_over_ours']:.0f}x",
     ]
     if r.get("mujoco_us") is not None:

@@ -7,20 +7,24 @@ contact) and ``latched`` (captured, cushioning, aligned). For each phase, ns per
 over many short repetitions of a compiled loop over the phase's states; ``*_min`` the fastest
 repetition) of:
 
-* ``mech_eval``  the mechanism's wrench alone (the relative pose precomputed per state),
-* ``deriv``      one wrench evaluation of the dynamics with the mechanism, through the scratch
-  arrays (the general path; the run loop evaluates each step's accepted state once, with the
-  mechanism's diagnostics, and its other three RK stages with deriv_stage),
-* ``deriv_stage`` the same evaluation as an RK stage computes it (for the exact model with the
-  probe/cone on scalars, the same numbers), timed in a loop compiled without reference counting
-  like the integrator that calls it,
-* ``deriv_ext``  the same dynamics with the external (sensor) wrench instead: the dynamics alone,
-* ``update`` / ``telemetry``  mech_update and mech_telemetry, each re-running the mechanism's eval
-  for its diagnostics (the run loop reads them from its one evaluation of the step instead).
+* ``wrench``     the mechanism's wrench alone (mechanism.dispatch.wrench without diagnostics,
+  the relative pose precomputed per state),
+* ``rhs``        one evaluation of the dynamics with the mechanism (two_body.rhs, the one
+  right-hand side: the run loop's RK stages; it evaluates each step's accepted state once more,
+  with the mechanism's diagnostics, by two_body.evaluate),
+* ``rhs_ext``    the same right-hand side with the sensor's wrench (two_body.Measured) instead:
+  the dynamics alone,
+* ``update`` / ``telemetry``  dispatch.update and dispatch.telemetry, each after the mechanism's
+  wrench with diagnostics (the diagnostics they read; the run loop takes them from its one
+  evaluation of the step instead).
 
-And the whole paper run (``sdhs run paper``'s compiled loop, RK4 at 1 ms, one telemetry row per
-step): us per step and the realtime factor. ``bench/mechanism_baseline.json``, when present,
-holds an earlier run of this script; the report prints it beside the current numbers.
+There is one right-hand side, so no separate RK-stage variant of it is timed.
+
+And the whole paper run (``sdhs run paper``'s compiled loop, sdhs.loops.ideal.run_ideal, RK4 at
+1 ms, one telemetry row per step): us per step and the realtime factor.
+``bench/mechanism_baseline.json``, when present, holds an earlier run of this script; the report
+prints it beside the current numbers (an earlier run's ``mech_eval``, ``deriv`` and ``deriv_ext``
+beside ``wrench``, ``rhs`` and ``rhs_ext``).
 
 Run: python bench/bench_mechanism.py [--save-baseline]    (run() returns the numbers as a dict)
 """
@@ -37,87 +41,100 @@ import numpy as np
 from numba import njit
 
 from sdhs.config.loader import load_scenario
-from sdhs.dynamics import layout as L
-from sdhs.dynamics import outputs as O
-from sdhs.dynamics.two_body import EXTERNAL, M_RGB, W_PGB, W_VGB, W_WGB, deriv, deriv_stage, relative_kinematics
-from sdhs.loops.ideal import simulate
-from sdhs.mechanism import kernel as K
-from sdhs.mechanism import probe_cone as PC
-from sdhs.runner import run_ideal
-from sdhs.system import build_system
+from sdhs.dynamics import outputs
+from sdhs.dynamics.state import AUX, NX
+from sdhs.dynamics.two_body import M_RGB, W_PGB, W_VGB, W_WGB, Measured, evaluate_kernel, relative_kinematics, rhs
+from sdhs.loops.ideal import run_ideal, simulate
+from sdhs.mechanism import dispatch
+from sdhs.mechanism import probe_cone
+from sdhs.mechanism.slots import NAUX, ND, NTEL
+from sdhs.model import build_model, make_data
 
 HERE = Path(__file__).resolve().parent
 BASELINE = HERE / "mechanism_baseline.json"
 REPEATS = 151
 CALLS_PER_REPEAT = 2000
 PHASES = ("free", "contact", "touching", "latched")
-KERNELS = ("mech_eval", "deriv", "deriv_stage", "deriv_ext", "update", "telemetry")
+KERNELS = ("wrench", "rhs", "rhs_ext", "update", "telemetry")
+#: the names bench/mechanism_baseline.json gives these measurements
+BASELINE_NAMES = {"wrench": "mech_eval", "rhs": "deriv", "rhs_ext": "deriv_ext"}
 
 
-@njit(cache=True)
-def _poses(model, bp, X, ws, wm, P, R, V, W):
-    """The relative pose (p_GB_G, R_GB, v_GB_G, w_GB_G) of every state X[i] into P, R, V, W."""
+@njit(cache=True, fastmath=False)
+def _poses(dyn, bp, X, ws, wm, P, R, V, W):
+    """The relative pose (p_GB_G, R_GB row-major, v_GB_G, w_GB_G) of every state X[i] into P, R, V, W."""
     for i in range(X.shape[0]):
-        relative_kinematics(model, bp, X[i], ws, wm)
+        relative_kinematics(dyn, bp, X[i], ws, wm)
         for j in range(3):
             P[i, j] = ws[W_PGB + j]
             V[i, j] = ws[W_VGB + j]
             W[i, j] = ws[W_WGB + j]
             for k in range(3):
-                R[i, j, k] = wm[M_RGB, j, k]
+                R[i, 3 * j + k] = wm[M_RGB, j, k]
 
 
-# The loops copy each state into fixed arrays (element by element) rather than passing row
-# views: a view costs a reference count round trip, which would be measured with the kernel.
+# The loops copy each state's md and aux into fixed arrays (element by element) rather than
+# passing row views: a view costs a reference count round trip, which would be measured with
+# the kernel. The pose is passed as the mechanism interface takes it, as tuples of scalars.
 
 
 @njit(cache=True, inline="always")
-def _load(i, MD, AUX, P, R, V, W, md, aux, p, r, v, w):
+def _load(i, MD, AUX_, md, aux):
     for j in range(md.shape[0]):
         md[j] = MD[i, j]
     for j in range(aux.shape[0]):
-        aux[j] = AUX[i, j]
-    for j in range(3):
-        p[j] = P[i, j]
-        v[j] = V[i, j]
-        w[j] = W[i, j]
-        for k in range(3):
-            r[j, k] = R[i, j, k]
+        aux[j] = AUX_[i, j]
 
 
-@njit(cache=True)
-def _loop_eval(mtype, mp, MD, AUX, P, R, V, W, md, aux, p, r, v, w, ws, out_w, out_daux, n_calls):
+@njit(cache=True, inline="always")
+def _pose(i, P, R, V, W):
+    return (
+        (P[i, 0], P[i, 1], P[i, 2]),
+        (R[i, 0], R[i, 1], R[i, 2], R[i, 3], R[i, 4], R[i, 5], R[i, 6], R[i, 7], R[i, 8]),
+        (V[i, 0], V[i, 1], V[i, 2]),
+        (W[i, 0], W[i, 1], W[i, 2]),
+    )
+
+
+@njit(cache=True, fastmath=False)
+def _loop_wrench(mech, MD, AUX_, P, R, V, W, md, aux, ws, daux, n_calls):
     s = 0.0
     m = P.shape[0]
     for c in range(n_calls):
-        _load(c % m, MD, AUX, P, R, V, W, md, aux, p, r, v, w)
-        s += K.mech_eval(mtype, mp, md, aux, p, r, v, w, ws, out_w, out_daux)
+        i = c % m
+        _load(i, MD, AUX_, md, aux)
+        u, F, M = dispatch.wrench(mech, md, aux, _pose(i, P, R, V, W), ws, daux, False)
+        s += u + F[0] + F[1] + F[2] + M[0] + M[1] + M[2]
     return s
 
 
-@njit(cache=True)
-def _loop_update(mtype, mp, MD, AUX, P, R, V, W, md, aux, p, r, v, w, ws, n_calls):
+@njit(cache=True, fastmath=False)
+def _loop_update(mech, MD, AUX_, P, R, V, W, md, aux, ws, daux, n_calls):
     s = 0
     m = P.shape[0]
     for c in range(n_calls):
-        _load(c % m, MD, AUX, P, R, V, W, md, aux, p, r, v, w)
-        s += K.mech_update(mtype, mp, md, aux, p, r, v, w, ws, 1.0)
+        i = c % m
+        _load(i, MD, AUX_, md, aux)
+        dispatch.wrench(mech, md, aux, _pose(i, P, R, V, W), ws, daux, True)
+        s += dispatch.update(mech, md, aux, ws, 1.0)
     return s
 
 
-@njit(cache=True)
-def _loop_telemetry(mtype, mp, MD, AUX, P, R, V, W, md, aux, p, r, v, w, ws, tel, n_calls):
+@njit(cache=True, fastmath=False)
+def _loop_telemetry(mech, MD, AUX_, P, R, V, W, md, aux, ws, daux, tel, n_calls):
     s = 0.0
     m = P.shape[0]
     for c in range(n_calls):
-        _load(c % m, MD, AUX, P, R, V, W, md, aux, p, r, v, w)
-        K.mech_telemetry(mtype, mp, md, aux, p, r, v, w, ws, tel)
+        i = c % m
+        _load(i, MD, AUX_, md, aux)
+        dispatch.wrench(mech, md, aux, _pose(i, P, R, V, W), ws, daux, True)
+        dispatch.telemetry(mech, md, aux, ws, tel)
         s += tel[0]
     return s
 
 
-@njit(cache=True)
-def _loop_deriv(model, bp, mtype, mp, MD, X, md, x, ext, ws, wm, mws, dx, n_calls):
+@njit(cache=True, fastmath=False)
+def _loop_rhs(dyn, bp, src, MD, X, md, x, dx, mws, n_calls):
     s = 0.0
     m = X.shape[0]
     for c in range(n_calls):
@@ -126,49 +143,29 @@ def _loop_deriv(model, bp, mtype, mp, MD, X, md, x, ext, ws, wm, mws, dx, n_call
             md[j] = MD[i, j]
         for j in range(x.shape[0]):
             x[j] = X[i, j]
-        s += deriv(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx)
+        s += rhs(dyn, bp, src, x, md, dx, mws)
     return s
 
 
-@njit(cache=True, _nrt=False)  # as the integrator calls it (its callers are compiled so too)
-def _loop_deriv_stage(model, bp, mtype, mp, MD, X, md, x, ext, ws, wm, mws, dx, n_calls):
-    s = 0.0
-    m = X.shape[0]
-    for c in range(n_calls):
-        i = c % m
-        for j in range(md.shape[0]):
-            md[j] = MD[i, j]
-        for j in range(x.shape[0]):
-            x[j] = X[i, j]
-        s += deriv_stage(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx)
-    return s
-
-
-def paper_states(system):
+def paper_states(m):
     """(X, MD, phase) after every step of the paper run: x (n, NX), md (n, ND), phase names (n,)."""
-    s = system
-    x = s.x0.copy()
-    md = s.mech.md0.copy()
-    ext = np.zeros(6)
-    w = O.Workspace()
-    log = (np.zeros((1, L.NX)), np.zeros(1, dtype=np.int64), np.zeros((2, K.ND)), np.zeros(2, dtype=np.int64))
-    tel = np.zeros(K.NTEL)
+    d = make_data(m)
+    rec = np.zeros((0, outputs.NCOL))  # no row is recorded
+    dx = np.zeros(NX)
+    tel = np.zeros(NTEL)
     xs, mds, names = [], [], []
-    for k in range(s.n_steps):
-        # rec_every larger than the run: nothing is logged but a step that ends the run
-        done, code, _, _ = simulate(s.model, s.integ, s.bp, s.mech.mtype, s.mech.mp, md, x, ext, k, 1, s.dt,
-                                 s.n_steps + 1, *log, *w.stepping())
+    for k in range(m.n_steps):
+        done, code = simulate(m, d, k, 1, rec)
         if code != 0:
             break
-        xs.append(x.copy())
-        mds.append(md.copy())
-        phase = int(md[PC.MD_PHASE])
-        if phase == PC.PHASE_FREE:
+        xs.append(d.x.copy())
+        mds.append(d.md.copy())
+        phase = int(d.md[probe_cone.MD_PHASE])
+        if phase == probe_cone.PHASE_FREE:
             names.append("free")
-        elif phase == PC.PHASE_CONTACT:
-            relative_kinematics(s.model, s.bp, x, w.ws, w.wm)
-            K.mech_telemetry(s.mech.mtype, s.mech.mp, md, x[L.AUX:], w.ws[W_PGB:W_PGB + 3], w.wm[M_RGB],
-                             w.ws[W_VGB:W_VGB + 3], w.ws[W_WGB:W_WGB + 3], w.mws, tel)
+        elif phase == probe_cone.PHASE_CONTACT:
+            evaluate_kernel(m.dynamics, m.body, m.mech, d.x, d.md, dx, d.ws, d.wm, d.mws)
+            dispatch.telemetry(m.mech, d.md, d.x[AUX : AUX + NAUX], d.mws, tel)
             names.append("touching" if tel[1] > 0.0 or tel[2] > 0.0 else "contact")
         else:
             names.append("latched")
@@ -186,28 +183,26 @@ def _timed_ns(fn, n_calls, repeats=REPEATS):
     return statistics.median(samples), min(samples)
 
 
-def phase_costs(system, X, MD) -> dict:
+def phase_costs(m, X, MD) -> dict:
     """ns per call of each kernel on the states X (with their md)."""
-    s = system
-    mp, mtype = s.mech.mp, s.mech.mtype
+    mech, dyn, bp = m.mech, m.dynamics, m.body
     n = X.shape[0]
-    P, R, V, W = np.zeros((n, 3)), np.zeros((n, 3, 3)), np.zeros((n, 3)), np.zeros((n, 3))
-    w = O.Workspace()
-    _poses(s.model, s.bp, X, w.ws, w.wm, P, R, V, W)
-    AUX = np.ascontiguousarray(X[:, L.AUX:L.AUX + K.NAUX])
+    P, R, V, W = np.zeros((n, 3)), np.zeros((n, 9)), np.zeros((n, 3)), np.zeros((n, 3))
+    d = make_data(m)
+    _poses(dyn, bp, X, d.ws, d.wm, P, R, V, W)
+    AUXc = np.ascontiguousarray(X[:, AUX : AUX + NAUX])
     MDc = np.ascontiguousarray(MD)
-    out_w, out_daux, tel = np.zeros(6), np.zeros(K.NAUX), np.zeros(K.NTEL)
-    st = (np.zeros(K.ND), np.zeros(K.NAUX), np.zeros(3), np.zeros((3, 3)), np.zeros(3), np.zeros(3))
-    md, x, dx, ext = np.zeros(K.ND), np.zeros(L.NX), np.zeros(L.NX), np.zeros(6)
-    A = (mp, MDc, AUX, P, R, V, W, *st, w.mws)
+    md, aux, daux, tel = np.zeros(ND), np.zeros(NAUX), np.zeros(NAUX), np.zeros(NTEL)
+    x, dx = np.zeros(NX), np.zeros(NX)
+    ext = Measured(np.zeros(6))
+    A = (mech, MDc, AUXc, P, R, V, W, md, aux, d.mws, daux)
     N = CALLS_PER_REPEAT
     loops = {
-        "mech_eval": lambda c: _loop_eval(mtype, *A, out_w, out_daux, c),
-        "deriv": lambda c: _loop_deriv(s.model, s.bp, mtype, mp, MDc, X, md, x, ext, w.ws, w.wm, w.mws, dx, c),
-        "deriv_stage": lambda c: _loop_deriv_stage(s.model, s.bp, mtype, mp, MDc, X, md, x, ext, w.ws, w.wm, w.mws, dx, c),
-        "deriv_ext": lambda c: _loop_deriv(s.model, s.bp, EXTERNAL, mp, MDc, X, md, x, ext, w.ws, w.wm, w.mws, dx, c),
-        "update": lambda c: _loop_update(mtype, *A, c),
-        "telemetry": lambda c: _loop_telemetry(mtype, *A, tel, c),
+        "wrench": lambda c: _loop_wrench(*A, c),
+        "rhs": lambda c: _loop_rhs(dyn, bp, mech, MDc, X, md, x, dx, d.mws, c),
+        "rhs_ext": lambda c: _loop_rhs(dyn, bp, ext, MDc, X, md, x, dx, d.mws, c),
+        "update": lambda c: _loop_update(*A, c),
+        "telemetry": lambda c: _loop_telemetry(*A, tel, c),
     }
     r = {"states": int(n)}
     for name, fn in loops.items():
@@ -215,24 +210,24 @@ def phase_costs(system, X, MD) -> dict:
     return r
 
 
-def paper_run(system, repeats=21) -> dict:
+def paper_run(m, repeats=21) -> dict:
     """The whole paper run (compiled loop, telemetry every step): us per step, median and min of repeats."""
-    run_ideal(system)  # warm
+    run_ideal(m)  # warm
     walls = []
     steps = 0
     for _ in range(repeats):
-        r = run_ideal(system)
+        r = run_ideal(m)
         walls.append(r.wall_s)
         steps = r.steps
     us = 1e6 * statistics.median(walls) / steps
     us_min = 1e6 * min(walls) / steps
-    return {"us_per_step": us, "us_per_step_min": us_min, "realtime_factor": system.dt * 1e6 / us,
-            "realtime_factor_best": system.dt * 1e6 / us_min, "steps": int(steps)}
+    return {"us_per_step": us, "us_per_step_min": us_min, "realtime_factor": m.dt * 1e6 / us,
+            "realtime_factor_best": m.dt * 1e6 / us_min, "steps": int(steps)}
 
 
 def run() -> dict:
-    system = build_system(load_scenario("paper"))
-    X, MD, names = paper_states(system)
+    m = build_model(load_scenario("paper"))
+    X, MD, names = paper_states(m)
     phases = {}
     for ph in PHASES:
         sel = names == ph
@@ -240,8 +235,8 @@ def run() -> dict:
             sel = (names == "contact") | (names == "touching")
         if ph == "latched":
             sel = names == "latched"
-        phases[ph] = phase_costs(system, np.ascontiguousarray(X[sel]), MD[sel])
-    r = {"phases": phases, "paper_run": paper_run(system)}
+        phases[ph] = phase_costs(m, np.ascontiguousarray(X[sel]), MD[sel])
+    r = {"phases": phases, "paper_run": paper_run(m)}
     if BASELINE.exists():
         r["baseline"] = json.loads(BASELINE.read_text())
     return r
@@ -257,7 +252,8 @@ def report(r: dict) -> str:
         c = r["phases"][ph]
         row = f"  {ph:<9} {c['states']:>6}"
         for k in KERNELS:
-            b = base["phases"][ph].get(k) if base else None
+            bph = base["phases"][ph] if base else {}
+            b = bph.get(k, bph.get(BASELINE_NAMES.get(k, k)))
             if b is not None:
                 row += f" {c[k]:7.0f} /{b:6.0f}  "
             else:

@@ -17,8 +17,11 @@ creation to the last row:
 
 * (a) "NumPy reference": ``rhs``, ``update`` and ``base_row`` of tests/reference_docking.py,
   plain NumPy/SciPy: what someone writes with scipy without sdhs.
-* (b) "compiled kernels": two_body.deriv, kernel.mech_update (with its diagnostic evaluation)
-  and outputs.fill_row called from Python: the cost of the driver itself. The kernels are loaded
+* (b) "compiled kernels": sdhs's kernels called from Python as the ideal loop
+  (sdhs.loops.ideal.simulate) calls them each step: two_body.rhs_kernel as the right-hand side;
+  at each grid time two_body.evaluate_kernel (the state with the mechanism's diagnostics),
+  mechanism.dispatch.update on that evaluation (the state evaluated again if it changed md) and
+  outputs.record_row from the evaluation: the cost of the driver itself. The kernels are loaded
   (first calls) before the clock, as `sdhs run` loads its loop before its clock.
 
 Accuracy, on the paper's Fig. 7 quantities p_AB_G_x, p_AB_G_y (m), phi_beta (rad), F_S_S_x (N):
@@ -98,14 +101,14 @@ def _sdhs_run(extra=(), columns=()):
 class ReferenceModel:
     """(a): the plain NumPy/SciPy model of tests/reference_docking.py."""
 
-    def __init__(self, s):
+    def __init__(self, m):
         if str(ROOT / "tests") not in sys.path:
             sys.path.insert(0, str(ROOT / "tests"))
         import reference_docking
 
         self.R = reference_docking
-        self.ref = reference_docking.DockingRef.of(s)
-        self.md = s.mech.md0.copy()
+        self.ref = reference_docking.DockingRef.of(m)
+        self.md = m.md0.copy()
 
     def rhs(self, t, y):
         return self.R.rhs(y, self.md, self.ref)[0]
@@ -125,43 +128,54 @@ class ReferenceModel:
 
 
 class KernelModel:
-    """(b): sdhs's compiled kernels called from Python."""
+    """(b): sdhs's compiled kernels called from Python, one Model and its Data."""
 
-    def __init__(self, s):
-        from sdhs.dynamics import layout as L
-        from sdhs.dynamics import outputs as O
-        from sdhs.dynamics import two_body as TB
-        from sdhs.mechanism import kernel as K
+    def __init__(self, m):
+        from sdhs.dynamics import outputs
+        from sdhs.dynamics import two_body
+        from sdhs.dynamics.state import AUX, NX
+        from sdhs.mechanism import dispatch
+        from sdhs.mechanism.slots import NAUX
+        from sdhs.model import make_data
 
-        self.s, self.L, self.O, self.TB, self.K = s, L, O, TB, K
-        self.md = s.mech.md0.copy()
-        self.w = O.Workspace()
-        self.ext = np.zeros(6)
-        self.full_row = np.zeros(O.NCOL)
+        self.m, self.outputs, self.two_body, self.dispatch = m, outputs, two_body, dispatch
+        self.d = make_data(m)
+        self.md = self.d.md
+        self.aux = slice(AUX, AUX + NAUX)
+        self.nx = NX
+        self.dx = np.zeros(NX)  # the evaluations' derivative (not used)
+        self.full_row = np.zeros(outputs.NCOL)
 
     def rhs(self, t, y):
-        s, w = self.s, self.w
-        dy = np.empty(self.L.NX)
-        self.TB.deriv(s.model, s.bp, s.mech.mtype, s.mech.mp, self.md, y, self.ext, w.ws, w.wm, w.mws, dy)
+        m, d = self.m, self.d
+        dy = np.empty(self.nx)
+        self.two_body.rhs_kernel(m.dynamics, m.body, m.mech, y, self.md, dy, d.mws)
         return dy
 
+    def _evaluate(self, y):
+        m, d = self.m, self.d
+        return self.two_body.evaluate_kernel(m.dynamics, m.body, m.mech, y, self.md, self.dx, d.ws, d.wm, d.mws)
+
+    def _record(self, t, y, stored):
+        m, d = self.m, self.d
+        self.outputs.record_row(m.dynamics, m.body, m.mech, y, self.md, t, stored, d.ws, d.wm, d.mws, d.xi, d.out,
+                          self.full_row)  # fmt: skip
+        return self.full_row[: self.outputs.NBASE]
+
     def event(self, t, y):
-        s, w, L, TB = self.s, self.w, self.L, self.TB
-        TB.relative_kinematics(s.model, s.bp, y, w.ws, w.wm)
-        code = self.K.mech_update(
-            s.mech.mtype, s.mech.mp, self.md, y[L.AUX : L.AUX + self.K.NAUX], w.ws[TB.W_PGB : TB.W_PGB + 3],
-            w.wm[TB.M_RGB], w.ws[TB.W_VGB : TB.W_VGB + 3], w.ws[TB.W_WGB : TB.W_WGB + 3], w.mws, t,
-        )  # fmt: skip
-        return code, self.row(t, y)
+        md = self.md
+        stored = self._evaluate(y)
+        before = md.copy()
+        code = self.dispatch.update(self.m.mech, md, y[self.aux], self.d.mws, t)
+        if not np.array_equal(md, before):  # as the loop: the row sees the new md
+            stored = self._evaluate(y)
+        return code, self._record(t, y, stored)
 
     def row(self, t, y):
-        s, w = self.s, self.w
-        self.O.fill_row(s.model, s.bp, s.mech.mtype, s.mech.mp, self.md, y, self.ext, t, w.kbuf, w.xt, w.ws, w.wm,
-                        w.mws, w.xi, w.out, self.full_row)  # fmt: skip
-        return self.full_row[: self.O.NBASE]
+        return self._record(t, y, self._evaluate(y))
 
 
-def drive(model, s, method, rtol, atol):
+def drive(model, m, method, rtol, atol):
     """The hybrid run with a scipy solver object (module docstring). Returns (wall time s, accepted
     steps, the solver's rhs evaluations, restarts, base rows (n_steps + 1, NBASE), final md)."""
     nfev = 0
@@ -171,11 +185,11 @@ def drive(model, s, method, rtol, atol):
         nfev += 1
         return model.rhs(t, y)
 
-    n, dt = s.n_steps, s.dt
+    n, dt = m.n_steps, m.dt
     t_end = n * dt
     t0 = time.perf_counter()
-    rows = [model.row(0.0, s.x0.copy()).copy()]
-    solver = method(fun, 0.0, s.x0.copy(), t_end, rtol=rtol, atol=atol)
+    rows = [model.row(0.0, m.x0.copy()).copy()]
+    solver = method(fun, 0.0, m.x0.copy(), t_end, rtol=rtol, atol=atol)
     steps = restarts = 0
     k, code = 1, 0
     while k <= n and code == 0:
@@ -200,11 +214,11 @@ def drive(model, s, method, rtol, atol):
     return time.perf_counter() - t0, steps, nfev, restarts, np.array(rows), model.md
 
 
-def _load_kernels(s):
+def _load_kernels(m):
     """First calls of the compiled kernels the driver uses (loads them from numba's cache)."""
-    m = KernelModel(s)
-    m.rhs(0.0, s.x0.copy())
-    m.event(s.dt, s.x0.copy())
+    k = KernelModel(m)
+    k.rhs(0.0, m.x0.copy())
+    k.event(m.dt, m.x0.copy())
 
 
 def _columns(rows):
@@ -229,14 +243,14 @@ def _errors(run, ref):
 
 def _event_times(md):
     """The grid times (s) of the mechanism's events in a final md (-1: not reached)."""
-    from sdhs.mechanism import probe_cone as PC
+    from sdhs.mechanism import probe_cone
 
-    slots = {"contact": PC.MD_T_CONTACT, "capture": PC.MD_T_CAPTURE, "latched": PC.MD_T_CUSHION,
-             "retraction_start": PC.MD_T_RET0, "retraction_end": PC.MD_T_RET1, "aligned": PC.MD_T_ALIGNED}  # fmt: skip
+    slots = {"contact": probe_cone.MD_T_CONTACT, "capture": probe_cone.MD_T_CAPTURE, "latched": probe_cone.MD_T_CUSHION,
+             "retraction_start": probe_cone.MD_T_RET0, "retraction_end": probe_cone.MD_T_RET1, "aligned": probe_cone.MD_T_ALIGNED}  # fmt: skip
     return {k: round(float(md[i]), 6) for k, i in slots.items()}
 
 
-def _ms_event_solutions(system):
+def _ms_event_solutions(m):
     """{first-touch time: {"rtol", "events", "fig7", "spread"}}: the 1 ms-event solution at the first
     tolerance of MS_EVENTS_RTOL that sees the first touch at that grid time; "spread": the largest
     differences from it of the others that see it there (None if there is none)."""
@@ -244,7 +258,7 @@ def _ms_event_solutions(system):
 
     sols = {}
     for rtol in MS_EVENTS_RTOL:
-        _, _, _, _, rows, md = drive(KernelModel(system), system, DOP853, rtol, 1e-2 * rtol)
+        _, _, _, _, rows, md = drive(KernelModel(m), m, DOP853, rtol, 1e-2 * rtol)
         ev, fig7 = _event_times(md), _columns(rows)
         sol = sols.setdefault(ev["contact"], {"rtol": rtol, "events": ev, "fig7": fig7, "spread": None})
         if sol["fig7"] is not fig7:
@@ -253,11 +267,11 @@ def _ms_event_solutions(system):
     return sols
 
 
-def solve_ivp_version(model_class, s, repeats):
+def solve_ivp_version(model_class, m, repeats):
     """Median wall time, the counts and the results of `repeats` runs of the driver with RK45 at (RTOL, ATOL)."""
     from scipy.integrate import RK45
 
-    runs = [drive(model_class(s), s, RK45, RTOL, ATOL) for _ in range(repeats)]
+    runs = [drive(model_class(m), m, RK45, RTOL, ATOL) for _ in range(repeats)]
     _, steps, nfev, restarts, rows, md = runs[0]  # the runs are the same but for their wall times
     return {
         "wall_s": statistics.median(r[0] for r in runs),
@@ -271,7 +285,7 @@ def solve_ivp_version(model_class, s, repeats):
 
 
 def run() -> dict:
-    from sdhs import build_system, load_scenario
+    from sdhs import build_model, load_scenario
 
     _sdhs_run()  # warm the compile cache
     walls, sims, startups = [], [], []
@@ -291,10 +305,10 @@ def run() -> dict:
     _, s_fine, tel_fine = _sdhs_run(FINE, FIG7)
     fine = _on_ms_grid(tel_fine, s_fine["step_s"])
 
-    system = build_system(load_scenario("paper"))
-    assert system.n_steps == s["steps"] and system.dt == s["step_s"]
-    _load_kernels(system)
-    ms_events = _ms_event_solutions(system)
+    model = build_model(load_scenario("paper"))
+    assert model.n_steps == s["steps"] and model.dt == s["step_s"]
+    _load_kernels(model)
+    ms_events = _ms_event_solutions(model)
 
     def accuracy(fig7, events):
         out = {"fine": _errors(fig7, fine), "1ms_events": None, "1ms_events_rtol": None}
@@ -305,7 +319,7 @@ def run() -> dict:
 
     ivp = {}
     for name, model_class in (("compiled", KernelModel), ("numpy", ReferenceModel)):
-        v = solve_ivp_version(model_class, system, REPEATS)
+        v = solve_ivp_version(model_class, model, REPEATS)
         v["error"] = accuracy(v.pop("fig7"), v["events"])
         v["over_ours"] = v["wall_s"] / sim
         ivp[name] = v

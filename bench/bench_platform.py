@@ -19,7 +19,7 @@ from numba import njit
 from scipy.spatial.transform import Rotation
 
 from sdhs.platform import paper_platform
-from sdhs.platform import kinematics as K
+from sdhs.platform import kinematics
 from sdhs.platform import reference as ref
 
 REPEATS = 15
@@ -28,14 +28,14 @@ REPEATS = 15
 @njit(cache=True)
 def _ik_loop(geo, p, R, L, u, n):
     for _ in range(n):
-        K.ik_legs(geo, p, R, L, u)
+        kinematics.ik_legs(geo, p, R, L, u)
 
 
 @njit(cache=True)
 def _fk_loop(geo, legs, p, R, fko, ws, info):
     total_iterations = 0.0
     for k in range(legs.shape[0]):
-        K.fk_solve(geo, legs[k], p, R, fko, ws, info)
+        kinematics.fk_solve(geo, legs[k], p, R, fko, ws, info)
         total_iterations += info[0]
     return total_iterations
 
@@ -56,7 +56,7 @@ def _trajectory(platform, n):
     rv = np.column_stack([0.01 * np.sin(2 * t), 0.02 * np.sin(1.3 * t), 0.01 * np.cos(t)])
     R = Rotation.from_rotvec(rv).as_matrix()
     legs = np.empty((n, 6))
-    K.ik_batch(platform.geo, np.ascontiguousarray(p), np.ascontiguousarray(R), legs, np.empty((n, 6, 3)))
+    kinematics.ik_batch(platform.geo, np.ascontiguousarray(p), np.ascontiguousarray(R), legs, np.empty((n, 6, 3)))
     return p, R, legs
 
 
@@ -71,12 +71,12 @@ def run() -> dict:
 
     # ---- IK
     n = 2000
-    K.ik_legs(geo, p, R, L, u)
+    kinematics.ik_legs(geo, p, R, L, u)
     _ik_loop(geo, p, R, L, u, 1)
 
     def ik_call():
         for _ in range(n):
-            K.ik_legs(geo, p, R, L, u)
+            kinematics.ik_legs(geo, p, R, L, u)
 
     n_loop = 200_000
     ik_call_us = _median_per_call_us(ik_call, n)
@@ -87,14 +87,14 @@ def run() -> dict:
     # ---- FK, warm start from the previous pose
     n_steps = 2000
     p_traj, R_traj, legs = _trajectory(plat, n_steps + 1)
-    ws = np.zeros(K.NWS)
-    info = np.empty(K.NFKI)
+    ws = np.zeros(kinematics.NWS)
+    info = np.empty(kinematics.NFKI)
     fko = plat.fko
 
     def fk_call():
         pg, Rg = p_traj[0].copy(), R_traj[0].copy()
         for k in range(1, n_steps + 1):
-            K.fk_solve(geo, legs[k], pg, Rg, fko, ws, info)
+            kinematics.fk_solve(geo, legs[k], pg, Rg, fko, ws, info)
 
     pg, Rg = p_traj[0].copy(), R_traj[0].copy()
     _fk_loop(geo, legs[1:2], pg, Rg, fko, ws, info)
@@ -110,7 +110,7 @@ def run() -> dict:
     pg, Rg = p_traj[0].copy(), R_traj[0].copy()
     max_err = 0.0
     for k in range(1, n_steps + 1):
-        K.fk_solve(geo, legs[k], pg, Rg, fko, ws, info)
+        kinematics.fk_solve(geo, legs[k], pg, Rg, fko, ws, info)
         max_err = max(max_err, float(np.max(np.abs(pg - p_traj[k]))))
 
     n_np_fk = 200

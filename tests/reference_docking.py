@@ -2,16 +2,16 @@
 dynamics with the probe/cone docking mechanism between the bodies (obviously correct, slow).
 
 Written from docs/dynamics.md and docs/mechanism.md, with 3-vectors, 3x3 matrices and scipy's
-Rotation; it calls no sdhs kernel. From a built System it reads only the parameter arrays (bp,
-mech.mp) through the index constants of their layouts. Configuration: the paper preset's, the
+Rotation; it calls no sdhs kernel. From a built Model it reads only the parameter arrays (body,
+mech.p) through the index constants of their layouts. Configuration: the paper preset's, the
 probe on B and the cone on A (so the cone's geometry is stored in G), either contact law with
 friction, pawls, latch, joint, buffer with end stops, aligning torsion and retraction.
 
-Used by tests/test_reference_docking.py to check the compiled kernels (two_body.deriv,
-kernel.mech_update, outputs.fill_row), and by bench/bench_paper.py as the right-hand side, event
+Used by tests/test_reference_docking.py to check the compiled kernels (two_body.evaluate_kernel,
+mechanism.dispatch.update, outputs.record_row), and by bench/bench_paper.py as the right-hand side, event
 update and telemetry that someone integrating this model with scipy would write.
 
-State ``y`` (layout.NX,): the EXACT body layout of sdhs.dynamics.layout (p_NA_N, v_NA_N, q_NA,
+State ``y`` (state.NX,): the EXACT body layout of sdhs.dynamics.state (p_NA_N, v_NA_N, q_NA,
 w_NA_A, p_NB_N, v_NB_N, q_NB, w_NB_B; quaternions scalar first), then aux: [0] buffer stroke s,
 [1] d1, [2] d2 (lateral deflections), [3] latch progress lam, [4] retraction travel r (m, m, m,
 -, m), then from aux[NXM] on the energy (J) each element has taken out (probe_cone.DISS_NAMES).
@@ -26,7 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from sdhs.dynamics import layout as L
+from sdhs.dynamics import bodies as BD
+from sdhs.dynamics import state
 from sdhs.mechanism import contact_laws as CL
 from sdhs.mechanism import probe_cone as PC
 from sdhs.mechanism.slots import (
@@ -40,9 +41,9 @@ from sdhs.mechanism.slots import (
     NXM,
 )
 
-A_P, A_V, A_Q, A_W = (slice(o, o + n) for o, n in ((L.XA_P, 3), (L.XA_V, 3), (L.XA_Q, 4), (L.XA_W, 3)))
-B_P, B_V, B_Q, B_W = (slice(o, o + n) for o, n in ((L.XB_P, 3), (L.XB_V, 3), (L.XB_Q, 4), (L.XB_W, 3)))
-AUX = slice(L.AUX, L.AUX + NAUX)
+A_P, A_V, A_Q, A_W = (slice(o, o + n) for o, n in ((state.XA_P, 3), (state.XA_V, 3), (state.XA_Q, 4), (state.XA_W, 3)))
+B_P, B_V, B_Q, B_W = (slice(o, o + n) for o, n in ((state.XB_P, 3), (state.XB_V, 3), (state.XB_Q, 4), (state.XB_W, 3)))
+AUX = slice(state.AUX, state.AUX + NAUX)
 
 NCONTACT = PC.NSEG + 1  #: the tip against the four wall segments (flange, cone, bore, bottom), the rod against the rim
 
@@ -150,9 +151,9 @@ class DockingRef:
     capture_timeout: float
 
     @classmethod
-    def of(cls, system, mp=None) -> "DockingRef":
-        """From a built System (``sdhs.build_system``); ``mp`` replaces its mechanism constants."""
-        return cls.from_arrays(system.bp, system.mech.mp if mp is None else mp)
+    def of(cls, m, mp=None) -> "DockingRef":
+        """From a built Model (``sdhs.build_model``); ``mp`` replaces its mechanism constants (``m.mech.p``)."""
+        return cls.from_arrays(m.body, m.mech.p if mp is None else mp)
 
     @classmethod
     def from_arrays(cls, bp, mp) -> "DockingRef":
@@ -166,12 +167,12 @@ class DockingRef:
         law = PC.P_LAW
         r_t, r_r = mp[PC.P_RT], mp[PC.P_RR]
         return cls(
-            m_A=bp[L.M_A], m_B=bp[L.M_B], J_A=_mat(bp, L.J_A), J_B=_mat(bp, L.J_B),
-            p_AG_A=_vec(bp, L.P_AG_A), R_AG=_mat(bp, L.R_AG), p_BP_B=_vec(bp, L.P_BP_B),
-            p_BS_B=_vec(bp, L.P_BS_B), R_BS=_mat(bp, L.R_BS),
-            S_G=_vec(mp, PC.P_S), a_G=_unit(_vec(mp, PC.P_A)), e1_G=_vec(mp, PC.P_E1), R_m=R_m, xi_m=xi_m,
+            m_A=bp[BD.M_A], m_B=bp[BD.M_B], J_A=_mat(bp, BD.J_A), J_B=_mat(bp, BD.J_B),
+            p_AG_A=_vec(bp, BD.P_AG_A), R_AG=_mat(bp, BD.R_AG), p_BP_B=_vec(bp, BD.P_BP_B),
+            p_BS_B=_vec(bp, BD.P_BS_B), R_BS=_mat(bp, BD.R_BS),
+            S_G=_vec(mp, PC.P_SOCKET), a_G=_unit(_vec(mp, PC.P_AXIS)), e1_G=_vec(mp, PC.P_E1), R_m=R_m, xi_m=xi_m,
             walls=walls,
-            b_B=_vec(mp, PC.P_B), u_B=_vec(mp, PC.P_U), v1_B=_vec(mp, PC.P_V1), v2_B=_vec(mp, PC.P_V2),
+            b_B=_vec(mp, PC.P_BASE), u_B=_vec(mp, PC.P_U), v1_B=_vec(mp, PC.P_V1), v2_B=_vec(mp, PC.P_V2),
             length=mp[PC.P_L], r_tip=r_t, r_rod=r_r, rod_length=mp[PC.P_L] - math.sqrt(r_t * r_t - r_r * r_r),
             hunt_crossley=mp[law + CL.CL_LAW] == CL.LAW_HUNT_CROSSLEY, k=mp[law + CL.CL_K], n=mp[law + CL.CL_N],
             c=mp[law + CL.CL_C], a_hc=mp[law + CL.CL_A], v_floor=mp[law + CL.CL_VFLOOR],
@@ -460,7 +461,7 @@ def rhs(y, md, ref: DockingRef):
     M_A_N = -M_B_N - np.cross(y[B_P] - y[A_P], F_B_N)
     M_A_A, M_B_B = R_NA.T @ M_A_N, R_NB.T @ M_B_N
     w_A, w_B = y[A_W], y[B_W]
-    dy = np.zeros(L.NX)
+    dy = np.zeros(state.NX)
     dy[A_P], dy[B_P] = y[A_V], y[B_V]
     dy[A_V], dy[B_V] = -F_B_N / ref.m_A, F_B_N / ref.m_B
     dy[A_Q], dy[B_Q] = quat_rate(y[A_Q], w_A), quat_rate(y[B_Q], w_B)
@@ -562,11 +563,11 @@ def base_row(y, md, t, ref: DockingRef, evaluated=None) -> np.ndarray:
     M_S_S = ref.R_BS.T @ (M_B_B - np.cross(ref.p_BS_B, F_B_B))  # the moment about the sensor origin
     m_A, m_B, J_A, J_B = ref.m_A, ref.m_B, ref.J_A, ref.J_B
     E_kin = 0.5 * (m_A * y[A_V] @ y[A_V] + y[A_W] @ J_A @ y[A_W] + m_B * y[B_V] @ y[B_V] + y[B_W] @ J_B @ y[B_W])
-    E_diss = y[L.AUX + NXM : L.AUX + NAUX].sum()
+    E_diss = y[state.AUX + NXM : state.AUX + NAUX].sum()
     P_N = m_A * y[A_V] + m_B * y[B_V]
     L_N = (m_A * np.cross(y[A_P], y[A_V]) + R_NA @ J_A @ y[A_W]
            + m_B * np.cross(y[B_P], y[B_V]) + R_NB @ J_B @ y[B_W])  # fmt: skip
     return np.concatenate([
-        [t], y[: L.NBODY], g["p_AB_G"], g["v_AB_G"], [alpha, beta, gamma], w_AB_B, p_GP_G,
+        [t], y[: state.NBODY], g["p_AB_G"], g["v_AB_G"], [alpha, beta, gamma], w_AB_B, p_GP_G,
         g["F_B_G"], g["M_B_G"], F_S_S, M_S_S, [E_kin, U, E_diss, E_kin + U + E_diss], P_N, L_N,
     ])  # fmt: skip

@@ -114,13 +114,15 @@ def test_kernel_cache_digest_covers_the_kernel_sources_only():
     pkg = Path(sdhs.__file__).resolve().parent
     names = {str(p.relative_to(pkg)) for p in kernel_sources(pkg)}
     # the kernels' modules and the pure modules whose constants they freeze
-    for must in ("dynamics/two_body.py", "dynamics/layout.py", "mechanism/slots.py", "mechanism/probe_cone.py",
-                 "units/kernels.py", "platform/kinematics.py"):
+    for must in ("dynamics/two_body.py", "dynamics/state.py", "dynamics/bodies.py", "mechanism/slots.py",
+                 "mechanism/probe_cone.py", "model/model.py", "units/dcu.py", "units/scu.py", "units/rig.py",
+                 "platform/kinematics.py"):
         assert must in names, must
     # nothing that only Python code reads
     assert not any(n.startswith(("monitor/", "cli/", "report/")) for n in names), sorted(names)
-    # the unit processes' Python glue calls kernels but compiles none
-    assert not {"units/rig.py", "units/dcu.py", "units/scu.py", "runner.py"} & names, sorted(names)
+    # the unit processes' and the run spine's Python glue calls kernels but compiles none
+    assert not any(n.startswith("distributed/") for n in names), sorted(names)
+    assert "pipeline.py" not in names, sorted(names)
 
 
 def test_kernel_cache_directory_is_inherited_not_nested(tmp_path, monkeypatch):

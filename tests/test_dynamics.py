@@ -6,12 +6,12 @@ from scipy.special import ellipj, ellipk
 from scipy.spatial.transform import Rotation
 
 from reference_dynamics import LinkRef, integrate
-from sdhs import build_system, run_ideal, validate_scenario
-from sdhs.dynamics import layout as L
+from sdhs import build_model, make_data, run_ideal, validate_scenario
+from sdhs.dynamics import state
 
 
 def run(data):
-    return run_ideal(build_system(validate_scenario(data)))
+    return run_ideal(build_model(validate_scenario(data)))
 
 
 def state_cols(res):
@@ -173,35 +173,42 @@ def test_relative_outputs_consistent_with_inertial_states(free_flight):
     np.testing.assert_allclose(g("v_AB_G"), dp, atol=1e-7)
 
 
-def test_dcu_step_constant_wrench_closed_form():
+def test_dcu_step_constant_wrench_closed_form(free_flight):
     """A constant force along the line of centroids (no torque on either body, no rotation):
     p_AB = p0 + v0 t + F t^2/(2 m_red) exactly (RK4 is exact on quadratics)."""
-    from sdhs.dynamics.dcu import dcu_step
-    from sdhs.dynamics.outputs import Workspace
-    from sdhs.dynamics.params import BodyGeometry, SpacecraftParams, body_params
+    from sdhs.units.dcu import dcu_step
 
     mA, mB = 13000.0, 1300.0
-    geom = BodyGeometry(np.array([0.5, 0, 0]), np.array([1.0, 0, 0, 0]), np.array([0.2, 0.0, 0.0]), np.zeros(3), np.array([1.0, 0, 0, 0]))
-    bp = body_params(SpacecraftParams(mA, np.diag([1e5, 1.2e5, 0.9e5])), SpacecraftParams(mB, np.diag([800.0, 1100, 1300])), geom)
+    d = free_flight
+    d["mechanism"] = {"type": "none"}
+    d["run"].update(step=1e-3, integrator="rk4", duration=1.0)
+    d["active"].update(mass=mA, inertia=[[1e5, 0, 0], [0, 1.2e5, 0], [0, 0, 0.9e5]],
+                       static_frame={"p_A": [0.5, 0, 0], "q_AG": [1.0, 0, 0, 0]})
+    d["passive"].update(mass=mB, inertia=[[800.0, 0, 0], [0, 1100, 0], [0, 0, 1300]], plate=[0.2, 0.0, 0.0],
+                        sensor={"p_B": [0, 0, 0], "q_BS": [1.0, 0, 0, 0]})
     p0 = np.array([-1.0, 0.02, 0.03])
     u = p0 / np.linalg.norm(p0)
     v0 = -0.1 * u
-    for model in (L.EXACT, L.PAPER):
-        x = np.zeros(L.NX)
-        if model == L.EXACT:
-            x[L.XA_Q] = x[L.XB_Q] = 1.0
-            x[L.XB_P : L.XB_P + 3] = p0
-            x[L.XB_V : L.XB_V + 3] = v0
+    for model in ("exact", "paper"):
+        d["run"]["model"] = model
+        m = build_model(validate_scenario(d))
+        assert m.dynamics == state.MODELS[model] and m.integrator == state.RK4 and m.dt == 1e-3
+        data = make_data(m)
+        x = data.x
+        x[:] = 0.0
+        if m.dynamics == state.EXACT:
+            x[state.XA_Q] = x[state.XB_Q] = 1.0
+            x[state.XB_P : state.XB_P + 3] = p0
+            x[state.XB_V : state.XB_V + 3] = v0
         else:
-            x[L.XP_QA] = 1.0
-            x[L.XP_R : L.XP_R + 3] = p0
-            x[L.XP_V : L.XP_V + 3] = v0
+            x[state.XP_QA] = 1.0
+            x[state.XP_R : state.XP_R + 3] = p0
+            x[state.XP_V : state.XP_V + 3] = v0
         F = np.concatenate([-500.0 * u, np.zeros(3)])
-        w = Workspace()
         q = np.zeros(6)
         n = 1000
         for _ in range(n):
-            assert dcu_step(model, L.RK4, bp, x, F, 1e-3, w.kbuf, w.xt, w.ws, w.wm, w.mws, q)
+            assert dcu_step(m, data, F, q)
         t = n * 1e-3
         m_red = mA * mB / (mA + mB)
         p_ref = p0 + v0 * t + F[:3] * t**2 / (2 * m_red)

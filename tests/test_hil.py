@@ -5,10 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from sdhs import build_system, validate_scenario
+from sdhs import build_model, validate_scenario
 from sdhs.analysis.restitution import impact_scenario, restitution_benchmark
 from sdhs.analysis.stability import StabilityProblem
-from sdhs.loops.hil import HilSetupError, build_hil, run_hil
+from sdhs.loops.hil import run_hil
+from sdhs.mechanism import probe_cone as PC
+from sdhs.model import ModelError
 from sdhs.platform.servo import bandwidth_factor
 
 
@@ -26,7 +28,7 @@ def test_ideal_platform_converges_to_the_ideal_loop_at_first_order():
 
 def test_hil_telemetry_shapes_and_bumpless_trigger():
     s = validate_scenario(impact_scenario(1e5, loop="hil", delay_ms=0.0))
-    r = run_hil(build_system(s))
+    r = run_hil(build_model(s, hil=True))
     c = r.columns.index
     active = r.data[:, c("dcu_active")] > 0
     assert active.any() and not active[0]
@@ -69,7 +71,7 @@ def test_linear_stability_boundary_matches_nonlinear_hil_runs(delay_ms):
     r_min = StabilityProblem(m, k, zeta, zb, delay_s=delay_ms * 1e-3, sample_s=1e-3).min_bandwidth_ratio()
     growth = {}
     for f in (0.8, 1.25):
-        r = run_hil(build_system(validate_scenario(_buffer_scenario(f * r_min, delay_ms))))
+        r = run_hil(build_model(validate_scenario(_buffer_scenario(f * r_min, delay_ms)), hil=True))
         assert r.end_code == 0
         t, x = r.col("t"), np.abs(r.col("p_AB_G_x") - 1.81)
         growth[f] = x[t > 3.0].max() / x[(t > 0.5) & (t < 1.5)].max()
@@ -90,16 +92,17 @@ def test_paper_hil_captures_with_prediction_and_diverges_without():
     from sdhs import load_scenario
     from sdhs.loops.hil import hil_summary
 
-    comp = run_hil(build_system(load_scenario("paper", ["run.duration=6", "run.loop=hil"])))
+    comp = run_hil(build_model(load_scenario("paper", ["run.duration=6", "run.loop=hil"]), hil=True))
     assert comp.end_code == 0
-    assert comp.extra["md"][2 - 1] == 1.0  # latched
+    assert comp.extra["md"][PC.MD_LATCHED] == 1.0
     assert abs(hil_summary(comp)["energy_created_J"]) < 3.0
-    unc = run_hil(build_system(load_scenario("paper", ["run.duration=6", "run.loop=hil", "hil.compensation.method=none"])))
+    unc = run_hil(build_model(load_scenario("paper", ["run.duration=6", "run.loop=hil", "hil.compensation.method=none"]),
+                              hil=True))
     created = hil_summary(unc).get("energy_created_J", 0.0)
     assert unc.end_code != 0 or created > 100.0
 
 
 def test_unreachable_initial_conditions_are_reported():
     s = validate_scenario(dict(impact_scenario(1e5), platform={"home_height": 1.6}))
-    with pytest.raises(HilSetupError, match="hil.approach"):
-        build_hil(build_system(s))
+    with pytest.raises(ModelError, match="hil.approach"):
+        build_model(s, hil=True)

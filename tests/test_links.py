@@ -13,7 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sdhs.net import packets as P
+from sdhs.net import packets
 from sdhs.net.sequence import SequenceTracker
 from sdhs.telemetry.recorder import StreamRecorder, read_stream_file, stream_to_parquet
 from sdhs.telemetry.stream import Publisher, Subscriber
@@ -27,63 +27,63 @@ i64 = st.integers(-(2**62), 2**62)
 @settings(max_examples=200, deadline=None)
 @given(seq=u32, ts=i64, to=i64, a=st.integers(0, 65535), b=st.integers(0, 65535), q=six, qd=six)
 def test_location_and_command_round_trip(seq, ts, to, a, b, q, qd):
-    buf = bytearray(P.LOCATION.size)
-    n = P.pack_location(buf, seq, ts, to, a, b, q, qd)
-    loc = P.unpack_location(bytes(buf[:n]))
+    buf = bytearray(packets.LOCATION.size)
+    n = packets.pack_location(buf, seq, ts, to, a, b, q, qd)
+    loc = packets.unpack_location(bytes(buf[:n]))
     assert (loc.seq, loc.t_send_ns, loc.t_origin_ns, loc.dcu_state, loc.flags, loc.q, loc.qdot) == (seq, ts, to, a, b, q, qd)
-    buf = bytearray(P.COMMAND.size)
-    P.pack_command(buf, seq, ts, to, a, b, q, qd)
-    c = P.unpack_command(bytes(buf))
+    buf = bytearray(packets.COMMAND.size)
+    packets.pack_command(buf, seq, ts, to, a, b, q, qd)
+    c = packets.unpack_command(bytes(buf))
     assert (c.seq, c.mode, c.flags, c.legs, c.rates) == (seq, a, b, q, qd)
 
 
 @settings(max_examples=200, deadline=None)
 @given(seq=u32, echo=u32, state=st.integers(0, 65535), faults=u32, legs=six, rates=six)
 def test_status_round_trip(seq, echo, state, faults, legs, rates):
-    buf = bytearray(P.STATUS.size)
-    P.pack_status(buf, seq, 5, 6, echo, state, faults, legs, rates)
-    s = P.unpack_status(bytes(buf))
+    buf = bytearray(packets.STATUS.size)
+    packets.pack_status(buf, seq, 5, 6, echo, state, faults, legs, rates)
+    s = packets.unpack_status(bytes(buf))
     assert (s.seq, s.echo_seq, s.state, s.fault_bits, s.legs, s.rates) == (seq, echo, state, faults, legs, rates)
 
 
 @settings(max_examples=500, deadline=None)
 @given(data=st.binary(max_size=300))
 def test_decoders_never_crash_on_garbage(data):
-    for fn in (P.unpack_location, P.unpack_command, P.unpack_status, P.unpack_frame, P.unpack_schema, P.unpack_event):
+    for fn in (packets.unpack_location, packets.unpack_command, packets.unpack_status, packets.unpack_frame, packets.unpack_schema, packets.unpack_event):
         try:
             fn(data)
-        except P.PacketError as e:
+        except packets.PacketError as e:
             assert e.reason in ("length", "magic", "crc", "value")
 
 
 def test_corrupt_and_nonfinite_rejected_with_reason():
-    buf = bytearray(P.LOCATION.size)
-    P.pack_location(buf, 1, 2, 3, 0, 0, (0.0,) * 6, (0.0,) * 6)
+    buf = bytearray(packets.LOCATION.size)
+    packets.pack_location(buf, 1, 2, 3, 0, 0, (0.0,) * 6, (0.0,) * 6)
     bad = bytearray(buf)
     bad[40] ^= 0x01
-    with pytest.raises(P.PacketError) as e:
-        P.unpack_location(bytes(bad))
+    with pytest.raises(packets.PacketError) as e:
+        packets.unpack_location(bytes(bad))
     assert e.value.reason == "crc"
-    with pytest.raises(P.PacketError) as e:
-        P.unpack_location(bytes(buf[:-1]))
+    with pytest.raises(packets.PacketError) as e:
+        packets.unpack_location(bytes(buf[:-1]))
     assert e.value.reason == "length"
-    with pytest.raises(P.PacketError) as e:
-        P.unpack_command(bytes(buf[: P.COMMAND.size]))
+    with pytest.raises(packets.PacketError) as e:
+        packets.unpack_command(bytes(buf[: packets.COMMAND.size]))
     assert e.value.reason == "magic"
-    P.pack_location(buf, 1, 2, 3, 0, 0, (float("nan"),) + (0.0,) * 5, (0.0,) * 6)
-    with pytest.raises(P.PacketError) as e:
-        P.unpack_location(bytes(buf))
+    packets.pack_location(buf, 1, 2, 3, 0, 0, (float("nan"),) + (0.0,) * 5, (0.0,) * 6)
+    with pytest.raises(packets.PacketError) as e:
+        packets.unpack_location(bytes(buf))
     assert e.value.reason == "value"
 
 
 def test_frame_schema_event_round_trip():
     cols = ["t", "F_S_S_x", "p_AB_G_x"]
-    sid = P.schema_id_of(cols)
-    pk = P.FramePacker(sid, 3, 3)
-    f = P.unpack_frame(bytes(pk.pack(7, 100, 50, (0.5, -2.0, 1e-9))))
+    sid = packets.schema_id_of(cols)
+    pk = packets.FramePacker(sid, 3, 3)
+    f = packets.unpack_frame(bytes(pk.pack(7, 100, 50, (0.5, -2.0, 1e-9))))
     assert (f.seq, f.t_send_ns, f.t_origin_ns, f.schema_id, f.source, f.values) == (7, 100, 50, sid, 3, (0.5, -2.0, 1e-9))
-    assert P.unpack_schema(P.pack_schema(1, 2, sid, 3, cols, {"unit": "dcu"})) == (sid, 3, cols, {"unit": "dcu"})
-    seq, t, src, sev, payload = P.unpack_event(P.pack_event(4, 99, 2, 1, {"kind": "fault", "reason": "watchdog"}))
+    assert packets.unpack_schema(packets.pack_schema(1, 2, sid, 3, cols, {"unit": "dcu"})) == (sid, 3, cols, {"unit": "dcu"})
+    seq, t, src, sev, payload = packets.unpack_event(packets.pack_event(4, 99, 2, 1, {"kind": "fault", "reason": "watchdog"}))
     assert (seq, t, src, sev, payload) == (4, 99, 2, 1, {"kind": "fault", "reason": "watchdog"})
 
 

@@ -6,16 +6,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from sdhs.math import rotations as r
+from sdhs.math import rotations
 from sdhs.math.rotations import (
-    R_to_cardan_new,
-    R_to_quat_new,
-    cardan_to_R_new,
-    quat_mul_new,
-    quat_to_R_new,
-    skew_new,
+    cardan_from_R,
+    quat_from_R,
+    R_from_cardan,
+    quat_product,
+    R_from_quat,
+    skew_matrix,
 )
-from sdhs.math.wrench import transfer_twist_new, transfer_wrench_new
+from sdhs.math.wrench import velocity_transferred, moment_transferred
 
 rng = np.random.default_rng(12)
 angle = st.floats(-np.pi, np.pi, allow_nan=False)
@@ -30,7 +30,7 @@ def test_cardan_matches_scipy_intrinsic_YZX():
     for _ in range(200):
         a, b = rng.uniform(-np.pi, np.pi, 2)
         g = rng.uniform(-np.pi / 2 + 1e-3, np.pi / 2 - 1e-3)
-        R = cardan_to_R_new([a, b, g])
+        R = R_from_cardan([a, b, g])
         Rs = Rotation.from_euler("YZX", [b, g, a]).as_matrix()
         np.testing.assert_allclose(R, Rs, atol=1e-15)
         # R_GB = Ry(beta) Rz(gamma) Rx(alpha), built explicitly
@@ -38,36 +38,36 @@ def test_cardan_matches_scipy_intrinsic_YZX():
         Rz = Rotation.from_rotvec([0, 0, g]).as_matrix()
         Rx = Rotation.from_rotvec([a, 0, 0]).as_matrix()
         np.testing.assert_allclose(R, Ry @ Rz @ Rx, atol=1e-15)
-        np.testing.assert_allclose(R_to_cardan_new(R), [a, b, g], atol=1e-12)
+        np.testing.assert_allclose(cardan_from_R(R), [a, b, g], atol=1e-12)
 
 
 def test_cardan_singularity_returns_alpha_zero_and_same_rotation():
     for g in (np.pi / 2, -np.pi / 2):
         for a, b in rng.uniform(-np.pi, np.pi, (20, 2)):
-            R = cardan_to_R_new([a, b, g])
-            phi = R_to_cardan_new(R)
+            R = R_from_cardan([a, b, g])
+            phi = cardan_from_R(R)
             assert phi[0] == 0.0
             assert abs(phi[2] - g) < 1e-7
-            np.testing.assert_allclose(cardan_to_R_new(phi), R, atol=1e-12)
+            np.testing.assert_allclose(R_from_cardan(phi), R, atol=1e-12)
 
 
 def test_quaternion_conversions_and_product_match_scipy():
     Rs = random_rotations(300)
     for i in range(300):
         q = Rs[i].as_quat(scalar_first=True)
-        np.testing.assert_allclose(quat_to_R_new(q), Rs[i].as_matrix(), atol=1e-14)
-        q2 = R_to_quat_new(Rs[i].as_matrix())
+        np.testing.assert_allclose(R_from_quat(q), Rs[i].as_matrix(), atol=1e-14)
+        q2 = quat_from_R(Rs[i].as_matrix())
         assert q2[0] >= 0
         np.testing.assert_allclose(q2, q * np.sign(q[0]), atol=1e-14)
     for i in range(0, 300, 2):
         qa, qb = Rs[i].as_quat(scalar_first=True), Rs[i + 1].as_quat(scalar_first=True)
-        np.testing.assert_allclose(quat_to_R_new(quat_mul_new(qa, qb)), (Rs[i] * Rs[i + 1]).as_matrix(), atol=1e-14)
+        np.testing.assert_allclose(R_from_quat(quat_product(qa, qb)), (Rs[i] * Rs[i + 1]).as_matrix(), atol=1e-14)
 
 
 def test_R_to_quat_near_180_degrees():
     for axis in np.eye(3):
         Rm = Rotation.from_rotvec(np.pi * axis).as_matrix()
-        np.testing.assert_allclose(quat_to_R_new(R_to_quat_new(Rm)), Rm, atol=1e-14)
+        np.testing.assert_allclose(R_from_quat(quat_from_R(Rm)), Rm, atol=1e-14)
 
 
 def test_quaternion_kinematics_body_rate():
@@ -76,10 +76,10 @@ def test_quaternion_kinematics_body_rate():
         q = Rotation.random(random_state=i).as_quat(scalar_first=True)
         w = rng.normal(size=3)
         dq = np.empty(4)
-        r.quat_derivative(q, w, dq)
+        rotations.quat_derivative(q, w, dq)
         h = 1e-7
-        dR = (quat_to_R_new(q + h * dq) - quat_to_R_new(q - h * dq)) / (2 * h)
-        np.testing.assert_allclose(dR, quat_to_R_new(q) @ skew_new(w), atol=1e-7)
+        dR = (R_from_quat(q + h * dq) - R_from_quat(q - h * dq)) / (2 * h)
+        np.testing.assert_allclose(dR, R_from_quat(q) @ skew_matrix(w), atol=1e-7)
 
 
 def test_eq13_cardan_rates_against_finite_differences():
@@ -88,42 +88,42 @@ def test_eq13_cardan_rates_against_finite_differences():
         a, b = rng.uniform(-3, 3, 2)
         g = rng.uniform(-1.4, 1.4)
         w = rng.normal(size=3)
-        R0 = cardan_to_R_new([a, b, g])
+        R0 = R_from_cardan([a, b, g])
         h = 1e-6
         Rp = R0 @ Rotation.from_rotvec(h * w).as_matrix()
         Rm = R0 @ Rotation.from_rotvec(-h * w).as_matrix()
-        fd = (R_to_cardan_new(Rp) - R_to_cardan_new(Rm)) / (2 * h)
+        fd = (cardan_from_R(Rp) - cardan_from_R(Rm)) / (2 * h)
         out = np.empty(3)
-        r.cardan_yzx_rates(np.array([a, b, g]), w, out)
+        rotations.cardan_yzx_rates(np.array([a, b, g]), w, out)
         np.testing.assert_allclose(out, fd, atol=1e-6)
         U = np.empty((3, 3))
-        r.cardan_yzx_rate_matrix(np.array([a, b, g]), U)
+        rotations.cardan_yzx_rate_matrix(np.array([a, b, g]), U)
         np.testing.assert_allclose(U @ w, [out[1], out[2], out[0]], atol=1e-12)
 
 
 def test_skew_is_cross_product():
     for _ in range(20):
         a, b = rng.normal(size=(2, 3))
-        np.testing.assert_allclose(skew_new(a) @ b, np.cross(a, b), atol=1e-14)
+        np.testing.assert_allclose(skew_matrix(a) @ b, np.cross(a, b), atol=1e-14)
 
 
 @settings(max_examples=200, deadline=None)
 @given(F=vec, M=vec, w=vec, v=vec, pa=vec, pb=vec)
 def test_wrench_and_twist_transfer_round_trip_and_power(F, M, w, v, pa, pb):
-    M_b = transfer_wrench_new(F, M, pa - pb)
-    np.testing.assert_allclose(transfer_wrench_new(F, M_b, pb - pa), M, atol=1e-10)
-    v_b = transfer_twist_new(v, w, pa - pb)
-    np.testing.assert_allclose(transfer_twist_new(v_b, w, pb - pa), v, atol=1e-10)
+    M_b = moment_transferred(F, M, pa - pb)
+    np.testing.assert_allclose(moment_transferred(F, M_b, pb - pa), M, atol=1e-10)
+    v_b = velocity_transferred(v, w, pa - pb)
+    np.testing.assert_allclose(velocity_transferred(v_b, w, pb - pa), v, atol=1e-10)
     # power invariance: F.v_a + M_a.w = F.v_b + M_b.w
     assert abs((F @ v + M @ w) - (F @ v_b + M_b @ w)) <= 1e-9 * (1 + np.abs(F).sum() * 100 + np.abs(M).sum() * 10)
     # a point force at a: its moment about b is (p_a - p_b) x F
-    np.testing.assert_allclose(transfer_wrench_new(F, np.zeros(3), pa - pb), np.cross(pa - pb, F), atol=1e-12)
+    np.testing.assert_allclose(moment_transferred(F, np.zeros(3), pa - pb), np.cross(pa - pb, F), atol=1e-12)
 
 
 @settings(max_examples=100, deadline=None)
 @given(a=angle, b=angle, g=st.floats(-1.5, 1.5))
 def test_rotate_wrench_preserves_power(a, b, g):
-    R = cardan_to_R_new([a, b, g])
+    R = R_from_cardan([a, b, g])
     F, M, v, w = rng.normal(size=(4, 3))
     from sdhs.math.wrench import rotate_wrench
 

@@ -1,7 +1,7 @@
 """Contact force laws: restitution against closed forms and scipy, energy accounting, friction.
 
 The 1-D impacts integrate a point mass (the reduced mass of the two bodies) on the compiled
-plane_contact mechanism through the public interface (mech_eval / mech_update), with a small
+plane_contact mechanism through the public interface (dispatch.wrench / dispatch.update), with a small
 RK4 of this file: sphere on B, plane on A, B moving along -n with no rotation.
 """
 
@@ -18,8 +18,10 @@ from scipy.optimize import brentq
 
 from sdhs.config.mechanisms import ContactLaw, PlaneContactMechanism
 from sdhs.mechanism import contact_laws as CL
-from sdhs.mechanism import kernel as K
-from sdhs.mechanism.build import build_mechanism
+from sdhs.mechanism import dispatch
+from sdhs.mechanism import plane_contact as PL
+from sdhs.mechanism import slots
+from sdhs.mechanism import types as mech_types
 
 MASS = 1181.8  # kg, 13 t and 1.3 t reduced
 R_SPHERE = 0.05
@@ -28,7 +30,7 @@ R_SPHERE = 0.05
 def _plane(law: ContactLaw):
     spec = PlaneContactMechanism(sphere_radius=R_SPHERE, sphere_center=[0, 0, 0], plane_point=[0, 0, 0],
                                  plane_normal=[-1, 0, 0], contact=law)
-    return build_mechanism(spec, np.zeros(3), np.eye(3))
+    return mech_types.build(spec, np.zeros(3), np.eye(3))[1]
 
 
 def impact(m, v0, dt, t_max=5.0):
@@ -39,22 +41,23 @@ def impact(m, v0, dt, t_max=5.0):
     left the plane again.
     """
     md = m.md0.copy()
-    ws = np.zeros(K.NWS)
-    w = np.zeros(6)
-    R = np.eye(3)
-    om = np.zeros(3)
-    y = np.zeros(2 + K.NAUX)  # x, v, aux
+    ws = np.zeros(slots.NWS)
+    R = tuple(np.eye(3).ravel())
+    om = (0.0, 0.0, 0.0)
+    y = np.zeros(2 + slots.NAUX)  # x, v, aux
     y[0] = -R_SPHERE - 1e-3
     y[1] = v0
-    da = np.zeros(K.NAUX)
+    da = np.zeros(slots.NAUX)
 
-    def f(y):
-        p = np.array([y[0], 0.0, 0.0])
-        v = np.array([y[1], 0.0, 0.0])
-        u = K.mech_eval(m.mtype, m.mp, md, y[2:], p, R, v, om, ws, w, da)
+    def pose(y):
+        return (y[0], 0.0, 0.0), R, (y[1], 0.0, 0.0), om
+
+    def f(y, diag=False):
+        aux = np.ascontiguousarray(y[2:])
+        u, F, _ = dispatch.wrench(m.params, md, aux, pose(y), ws, da, diag)
         out = np.empty_like(y)
         out[0] = y[1]
-        out[1] = w[0] / MASS
+        out[1] = F[0] / MASS
         out[2:] = da
         return out, u
 
@@ -67,14 +70,15 @@ def impact(m, v0, dt, t_max=5.0):
         k4, _ = f(y + dt * k3)
         y = y + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
         t += dt
-        K.mech_update(m.mtype, m.mp, md, y[2:], np.array([y[0], 0, 0]), R, np.array([y[1], 0, 0]), om, ws, t)
+        f(y, True)
+        dispatch.update(m.params, md, np.ascontiguousarray(y[2:]), ws, t)
         if y[0] > -R_SPHERE:
             touched = True
         if touched and y[0] < -R_SPHERE - 1e-4:
             break
     _, u = f(y)
     e0 = 0.5 * MASS * v0 * v0
-    e1 = 0.5 * MASS * y[1] ** 2 + u + y[2 + K.NXM:].sum()
+    e1 = 0.5 * MASS * y[1] ** 2 + u + y[2 + slots.NXM:].sum()
     return -y[1] / v0, e1 - e0, md
 
 
@@ -159,7 +163,7 @@ def test_hunt_crossley_impact_matches_reference(law, e_target):
     if law == "exact":
         assert e == pytest.approx(e_target, abs=1e-3)
     assert abs(de) < 1e-5 * 0.5 * MASS * v0 * v0
-    assert md[6] == pytest.approx(e, abs=2e-3)  # the restitution the mechanism itself recorded
+    assert md[PL.MD_E] == pytest.approx(e, abs=2e-3)  # the restitution the mechanism itself recorded
 
 
 # the restitution each damping law really gives (docs/mechanism.md, table "damping laws")

@@ -2,8 +2,8 @@
 
 The reference integrates both bodies in N (centroid position and velocity, attitude quaternion,
 body rate; Newton and Euler) and the mechanism's aux with classical RK4 at 1 ms, calling the
-compiled mechanism only through its interface (mech_eval at every stage, mech_update after
-every step). It shares no code with the project's run loop. Bodies: 13 t and 1.3 t; inertias
+compiled mechanism only through its interface (dispatch.wrench at every stage, dispatch.update
+after every step). It shares no code with the project's run loop. Bodies: 13 t and 1.3 t; inertias
 and the static frame's place are the assumptions of docs/mechanism.md.
 """
 
@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 
 from sdhs.config.mechanisms import ProbeConeMechanism, RelativeInitial
-from sdhs.mechanism import kernel as K
+from sdhs.mechanism import dispatch
 from sdhs.mechanism import probe_cone as PC
-from sdhs.mechanism.build import build_mechanism
+from sdhs.mechanism import slots
+from sdhs.mechanism import types as mech_types
 from sdhs.mechanism.initial_conditions import body_initial_states, relative_initial_state
 
 M_A, M_B = 13000.0, 1300.0
@@ -55,10 +56,10 @@ class TwoBody:
     def __init__(self, m):
         self.m = m
         self.md = m.md0.copy()
-        self.ws = np.zeros(K.NWS)
+        self.ws = np.zeros(slots.NWS)
         self.w = np.zeros(6)
-        self.da = np.zeros(K.NAUX)
-        self.tel = np.zeros(K.NTEL)
+        self.da = np.zeros(slots.NAUX)
+        self.tel = np.zeros(slots.NTEL)
         self.JAi = np.linalg.inv(J_A)
         self.JBi = np.linalg.inv(J_B)
 
@@ -73,10 +74,17 @@ class TwoBody:
         v = R_GN @ (y[16:19] - y[3:6] - cross(wA_N, d))
         return p, np.ascontiguousarray(R_GN @ R_NB), v, R_GN @ (wB_N - wA_N), R_NA, R_NB, R_NG, d
 
-    def deriv(self, y):
+    def wrench(self, y, p, R, v, w, diag=False):
+        """The mechanism's stored energy; its wrench on B into self.w, d aux/dt into self.da."""
+        pose = (tuple(p), tuple(R.ravel()), tuple(v), tuple(w))
+        u, F, M = dispatch.wrench(self.m.params, self.md, np.ascontiguousarray(y[26:]), pose, self.ws, self.da, diag)
+        self.w[:3] = F
+        self.w[3:] = M
+        return u
+
+    def deriv(self, y, diag=False):
         p, R, v, w, R_NA, R_NB, R_NG, d = self.relative(y)
-        m = self.m
-        u = K.mech_eval(m.mtype, m.mp, self.md, y[26:], p, R, v, w, self.ws, self.w, self.da)
+        u = self.wrench(y, p, R, v, w, diag)
         F = R_NG @ self.w[:3]
         MB = R_NG @ self.w[3:]
         MA = -MB - cross(d, F)
@@ -97,11 +105,11 @@ class TwoBody:
     def energy(self, y, u):
         ke = 0.5 * M_A * y[3:6] @ y[3:6] + 0.5 * y[10:13] @ J_A @ y[10:13]
         ke += 0.5 * M_B * y[16:19] @ y[16:19] + 0.5 * y[23:26] @ J_B @ y[23:26]
-        return ke + u + y[26 + K.NXM:].sum()
+        return ke + u + y[26 + slots.NXM:].sum()
 
     def run(self, y, t_end, dt=1e-3, every=5):
         """RK4 to t_end or an END code; rows every `every` steps: t, F_B_G_x, probe base, stroke, phase, E."""
-        m = self.m
+        mech = self.m.params
         rows = []
         code = 0
         n = int(round(t_end / dt))
@@ -116,10 +124,12 @@ class TwoBody:
             y[19:23] /= math.sqrt(y[19:23] @ y[19:23])
             t = k * dt
             p, R, v, w = self.relative(y)[:4]
-            code = K.mech_update(m.mtype, m.mp, self.md, y[26:], p, R, v, w, self.ws, t)
-            k1, u = self.deriv(y)  # the next step's first stage: the wrench and energy at the accepted state
+            self.wrench(y, p, R, v, w, True)
+            code = dispatch.update(mech, self.md, np.ascontiguousarray(y[26:]), self.ws, t)
+            # the next step's first stage: the wrench, energy and diagnostics at the accepted state
+            k1, u = self.deriv(y, True)
             if k % every == 0 or code != 0:
-                K.mech_telemetry(m.mtype, m.mp, self.md, y[26:], p, R, v, w, self.ws, self.tel)
+                dispatch.telemetry(mech, self.md, np.ascontiguousarray(y[26:]), self.ws, self.tel)
                 rows.append((t, self.w[0], *self.tel[[16, 17, 18, 8, 0]], self.energy(y, u)))
             if code != 0:
                 break
@@ -129,7 +139,7 @@ class TwoBody:
 
 
 def initial(spec, rel):
-    m = build_mechanism(spec, P_AG_A, R_AG)
+    m = mech_types.build(spec, P_AG_A, R_AG)[1]
     p, R, v, w = relative_initial_state(spec, rel, P_AG_A, R_AG)
     bs = body_initial_states(p, R, v, w, M_A, M_B, R_AG, rel.momentum)
     y = np.concatenate([bs.p_NA_N, bs.v_NA_N, bs.q_NA, bs.w_NA_A, bs.p_NB_N, bs.v_NB_N, bs.q_NB, bs.w_NB_B, m.aux0])
@@ -141,17 +151,26 @@ def test_initial_state_puts_the_tip_at_the_offsets_a_gap_before_touch():
     m, y = initial(spec, rel)
     sim = TwoBody(m)
     p, R, v, w = sim.relative(y)[:4]
-    tel = np.zeros(K.NTEL)
-    ws = np.zeros(K.NWS)
-    K.mech_telemetry(m.mtype, m.mp, m.md0.copy(), m.aux0.copy(), p, R, v, w, ws, tel)
-    tip = p + R @ (m.mp[PC.P_B:PC.P_B + 3] + m.mp[PC.P_L] * np.array([1.0, 0, 0]))
-    S = m.mp[PC.P_S:PC.P_S + 3]
+    tel = np.zeros(slots.NTEL)
+    ws = np.zeros(slots.NWS)
+    da = np.zeros(slots.NAUX)
+
+    def telemetry(p):
+        pose = (tuple(p), tuple(R.ravel()), tuple(v), tuple(w))
+        md, aux = m.md0.copy(), m.aux0.copy()
+        dispatch.wrench(m.params, md, aux, pose, ws, da, True)
+        dispatch.telemetry(m.params, md, aux, ws, tel)
+
+    telemetry(p)
+    mp = m.params.p
+    tip = p + R @ (mp[PC.P_BASE:PC.P_BASE + 3] + mp[PC.P_L] * np.array([1.0, 0, 0]))
+    S = mp[PC.P_SOCKET:PC.P_SOCKET + 3]
     assert tip[1:] - S[1:] == pytest.approx([0.028, 0.028], abs=1e-12)
     assert v == pytest.approx([0.1, 0.0, 0.0], abs=1e-12) and w == pytest.approx(np.zeros(3), abs=1e-12)
     assert tel[1] == 0.0  # no penetration yet
     # 5 mm further along the approach it touches: penetration exactly 0 there, > 0 just after
     for dx, touching in ((0.005 - 1e-7, False), (0.005 + 1e-6, True)):
-        K.mech_telemetry(m.mtype, m.mp, m.md0.copy(), m.aux0.copy(), p + [dx, 0, 0], R, v, w, ws, tel)
+        telemetry(p + [dx, 0, 0])
         assert (tel[1] > 0.0) == touching
     # total momentum zero, A's centroid at the origin
     assert M_A * y[3:6] + M_B * y[16:19] == pytest.approx(np.zeros(3), abs=1e-12)
@@ -197,7 +216,7 @@ def test_lateral_offset_beyond_the_mouth_fails_to_capture():
     sim = TwoBody(m)
     y, code, r = sim.run(y, 5.0)
     E0 = sim.E0
-    assert code == K.END_ESCAPED
+    assert code == slots.END_ESCAPED
     assert sim.md[PC.MD_LATCHED] == 0.0 and sim.md[PC.MD_T_CONTACT] > 0.0
     assert np.abs(r["E"] - E0).max() < 1e-3
 
@@ -206,7 +225,7 @@ def test_too_fast_approach_bottoms_out_the_buffer():
     m, y = initial(ProbeConeMechanism(), RelativeInitial(approach_velocity=[0.35, 0.0, 0.0]))
     sim = TwoBody(m)
     y, code, r = sim.run(y, 3.0)
-    assert code == K.END_OUT_OF_STROKE
+    assert code == slots.END_OUT_OF_STROKE
     assert sim.md[PC.MD_LATCHED] == 1.0
     assert r["stroke"][-1] > ProbeConeMechanism().buffer.stroke_max
 
@@ -222,7 +241,7 @@ def test_head_on_capture_energy_budget_across_latch_engagement():
     # the first touch is the pawls' zone, reached after the 5 mm gap at 0.1 m/s
     assert md[PC.MD_T_CONTACT] == pytest.approx(0.05, abs=1.5e-3)
     assert md[PC.MD_T_CAPTURE] == pytest.approx(0.05 + spec.latch.pawl_width / 0.1, abs=0.02)
-    names = dict(zip(m.diss_names, y[26 + K.NXM:26 + K.NAUX]))
+    names = dict(zip(mech_types.of_params(type(m.params)).dissipation, y[26 + slots.NXM:26 + slots.NAUX]))
     assert names["tip_normal"] == 0.0 and names["tip_friction"] == 0.0  # never touched a wall
     # the pawl damper took about c_p v^2 t = c_p v w_p
     assert names["pawl_damper"] == pytest.approx(spec.latch.pawl_damping * 0.1 * spec.latch.pawl_width, rel=0.1)

@@ -17,26 +17,32 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from sdhs.config.mechanisms import Buffer6Mechanism, ContactLaw, PlaneContactMechanism, ProbeConeMechanism
-from sdhs.mechanism import kernel as K
+from sdhs.mechanism import dispatch
 from sdhs.mechanism import probe_cone as PC
-from sdhs.mechanism.build import build_mechanism
+from sdhs.mechanism import slots
+from sdhs.mechanism import types as mech_types
 
 Z3 = np.zeros(3)
 
 
+def build(spec, p_AG_A=Z3, R_AG=np.eye(3)):
+    """The compiled constants of a mechanism spec (G = A by default)."""
+    return mech_types.build(spec, p_AG_A, R_AG)[1]
+
+
 def evaluate(m, p, R, v=Z3, w=Z3, md=None, aux=None):
-    """(U, wrench on B (6,), daux, telemetry dict) of model m at B's pose (p_GB_G, R_GB) and twist."""
+    """(U, wrench on B (6,), daux, telemetry dict) of mechanism m at B's pose (p_GB_G, R_GB) and twist."""
     md = m.md0.copy() if md is None else md
     aux = m.aux0.copy() if aux is None else aux
-    ws = np.zeros(K.NWS)
-    out = np.zeros(6)
-    da = np.zeros(K.NAUX)
-    tel = np.zeros(K.NTEL)
-    p, R = np.asarray(p, float), np.ascontiguousarray(R, float)
-    v, w = np.asarray(v, float), np.asarray(w, float)
-    u = K.mech_eval(m.mtype, m.mp, md, aux, p, R, v, w, ws, out, da)
-    K.mech_telemetry(m.mtype, m.mp, md, aux, p, R, v, w, ws, tel)
-    return u, out, da, dict(zip(m.tel_names, tel))
+    ws = np.zeros(slots.NWS)
+    da = np.zeros(slots.NAUX)
+    tel = np.zeros(slots.NTEL)
+    pose = tuple(tuple(float(c) for c in np.ravel(a)) for a in (p, R, v, w))
+    u, F, M = dispatch.wrench(m.params, md, aux, pose, ws, da, False)
+    dispatch.wrench(m.params, md, aux, pose, ws, np.zeros(slots.NAUX), True)
+    dispatch.telemetry(m.params, md, aux, ws, tel)
+    names = mech_types.of_params(type(m.params)).telemetry_names
+    return u, np.array([*F, *M]), da, dict(zip(names, tel))
 
 
 def fd_wrench(m, p, R, md=None, aux=None, h=1e-7):
@@ -67,10 +73,10 @@ def assert_conservative(m, p, R, md=None, aux=None, rtol=2e-5):
 
 # ---- probe / cone -------------------------------------------------------------------------
 
-PCM = build_mechanism(ProbeConeMechanism(), np.zeros(3), np.eye(3))  # G = A: cone numbers as given
-MP = PCM.mp
-S = MP[PC.P_S:PC.P_S + 3]
-TIP_B = MP[PC.P_B:PC.P_B + 3] + MP[PC.P_L] * MP[PC.P_U:PC.P_U + 3]
+PCM = build(ProbeConeMechanism())  # G = A: cone numbers as given
+MP = PCM.params.p
+S = MP[PC.P_SOCKET:PC.P_SOCKET + 3]
+TIP_B = MP[PC.P_BASE:PC.P_BASE + 3] + MP[PC.P_L] * MP[PC.P_U:PC.P_U + 3]
 RT, RB, RM = MP[PC.P_RT], MP[PC.P_RB], MP[PC.P_RM]
 XIM, XIT, XIB = MP[PC.P_XIM], MP[PC.P_XIT], MP[PC.P_XIB]
 TH = math.atan2(MP[PC.P_SIN], MP[PC.P_COS])
@@ -172,7 +178,7 @@ def _rod_pose(delta, tilt=0.8):
     P = C + (MP[PC.P_RR] - delta) * nrm  # rod axis point
     # the rod axis point P lies at parameter 0.8 of the capsule
     b = P - 0.8 * MP[PC.P_LROD] * u
-    p = b - R @ MP[PC.P_B:PC.P_B + 3]
+    p = b - R @ MP[PC.P_BASE:PC.P_BASE + 3]
     return p, R, C, P
 
 
@@ -211,7 +217,7 @@ def test_probe_cone_force_is_minus_energy_gradient(where):
 def test_latched_joint_buffer_and_aligning_spring_are_conservative():
     spec = ProbeConeMechanism()
     spec.latch.joint_damping = 0.0  # the joint's spring alone (the body twist is zero)
-    m = build_mechanism(spec, np.zeros(3), np.eye(3))
+    m = build(spec)
     md = m.md0.copy()
     md[PC.MD_LATCHED] = 1.0
     md[PC.MD_PHASE] = PC.PHASE_CUSHIONING
@@ -220,7 +226,7 @@ def test_latched_joint_buffer_and_aligning_spring_are_conservative():
     aux[PC.X_S], aux[PC.X_D1], aux[PC.X_D2], aux[PC.X_LAM], aux[PC.X_R] = 0.004, 1e-3, -5e-4, 0.6, 0.05
     R = Rotation.from_rotvec([0.002, 0.015, -0.01]).as_matrix()
     X = cone_point(0.003, 0.002, 1.0)
-    H_B = MP[PC.P_B:PC.P_B + 3] + (MP[PC.P_L] - 0.05 - 0.004) * np.array([1, 0, 0]) + np.array([0, 1e-3, -5e-4])
+    H_B = MP[PC.P_BASE:PC.P_BASE + 3] + (MP[PC.P_L] - 0.05 - 0.004) * np.array([1, 0, 0]) + np.array([0, 1e-3, -5e-4])
     p = X - R @ H_B
     u, w = assert_conservative(m, p, R, md=md, aux=aux)
     _, _, da, tel = evaluate(m, p, R, md=md, aux=aux)
@@ -240,7 +246,7 @@ def test_probe_on_active_side_mirrors_probe_on_passive(latched):
     """
     base = ProbeConeMechanism()
     base.latch.joint_damping = 0.0  # so that the configuration is conservative at zero twist
-    m1 = build_mechanism(base, np.zeros(3), np.eye(3))
+    m1 = build(base)
     md = m1.md0.copy()
     aux = m1.aux0.copy()
     if latched:
@@ -255,7 +261,7 @@ def test_probe_on_active_side_mirrors_probe_on_passive(latched):
     u1, w1, _, _ = evaluate(m1, p, R, md=md, aux=aux)
     sw = base.model_copy(deep=True)
     sw.probe_on = "active"
-    m2 = build_mechanism(sw, np.zeros(3), np.eye(3))
+    m2 = build(sw)
     p2, R2 = -R.T @ p, R.T
     u2, w2, _, _ = evaluate(m2, p2, R2, md=md, aux=aux)
     assert u2 == pytest.approx(u1, rel=1e-10)
@@ -279,7 +285,7 @@ def test_plane_contact_penetration_normal_and_gradient(sphere_on):
                                  contact=ContactLaw(law="hunt_crossley", stiffness=1e8, friction=0.3))
     p_AG_A = np.array([0.2, -0.3, 0.1])
     R_AG = Rotation.from_rotvec([0.1, -0.2, 0.3]).as_matrix()
-    m = build_mechanism(spec, p_AG_A, R_AG)
+    m = build(spec, p_AG_A, R_AG)
     R = Rotation.from_rotvec([0.2, 0.1, -0.3]).as_matrix()
     n_A = np.array(spec.plane_normal)
     # geometry in G from A-frame data
@@ -312,7 +318,7 @@ def _buffer(kr=(2e4, 5e4, 1e5)):
                             stiffness=[1e4, 3e4, 5e4], damping=[100.0, 200.0, 300.0], rot_stiffness=list(kr), rot_damping=[10.0, 20.0, 30.0])
     p_AG_A = np.array([0.3, 0.0, -0.2])
     R_AG = Rotation.from_rotvec([0.0, 0.1, 0.2]).as_matrix()
-    return spec, build_mechanism(spec, p_AG_A, R_AG), p_AG_A, R_AG
+    return spec, build(spec, p_AG_A, R_AG), p_AG_A, R_AG
 
 
 def _buffer_reference(spec, p_AG_A, R_AG, p, R, v, w):
@@ -344,7 +350,7 @@ def test_buffer6_matches_reference_and_is_conservative():
     assert out[:3] == pytest.approx(F, rel=1e-12)
     assert [tel[k] for k in ("d_x", "d_y", "d_z")] == pytest.approx(d, rel=1e-12)
     assert [tel[k] for k in ("theta_x", "theta_y", "theta_z")] == pytest.approx(th, rel=1e-10)
-    assert da[K.NXM] + da[K.NXM + 1] == pytest.approx(P, rel=1e-12)
+    assert da[slots.NXM] + da[slots.NXM + 1] == pytest.approx(P, rel=1e-12)
     _, w0 = assert_conservative(m, p, R, rtol=1e-6)
     # the naive couple -Kr theta would not be the gradient: it differs here by far more than the tolerance
     R_GFa = R_AG.T @ Rotation.from_quat(spec.q_active, scalar_first=True).as_matrix()

@@ -1,4 +1,4 @@
-"""Capture latch and phase logic of the probe/cone mechanism, one mech_update at a time."""
+"""Capture latch and phase logic of the probe/cone mechanism, one update at a time."""
 
 from __future__ import annotations
 
@@ -11,9 +11,10 @@ from hypothesis import strategies as st
 from pydantic import ValidationError
 
 from sdhs.config.mechanisms import ProbeConeMechanism
-from sdhs.mechanism import kernel as K
-from sdhs.mechanism import probe_cone as PC
-from sdhs.mechanism.build import build_mechanism
+from sdhs.mechanism import dispatch
+from sdhs.mechanism import probe_cone
+from sdhs.mechanism import slots
+from sdhs.mechanism import types as mech_types
 
 TOL = 0.001  # radial tolerance, below the bore clearance of 3 mm
 
@@ -27,7 +28,7 @@ def model(**changes):
         for h in head:
             obj = getattr(obj, h)
         setattr(obj, last, value)
-    return build_mechanism(spec, np.zeros(3), np.eye(3)), spec
+    return mech_types.build(spec, np.zeros(3), np.eye(3))[1], spec
 
 
 class State:
@@ -37,33 +38,35 @@ class State:
         self.m = m
         self.md = m.md0.copy()
         self.aux = m.aux0.copy()
-        self.ws = np.zeros(K.NWS)
-        mp = m.mp
-        self.S = mp[PC.P_S:PC.P_S + 3]
-        self.tip_B = mp[PC.P_B:PC.P_B + 3] + mp[PC.P_L] * mp[PC.P_U:PC.P_U + 3]
+        self.ws = np.zeros(slots.NWS)
+        mp = m.params.p
+        self.S = mp[probe_cone.P_SOCKET:probe_cone.P_SOCKET + 3]
+        self.tip_B = mp[probe_cone.P_BASE:probe_cone.P_BASE + 3] + mp[probe_cone.P_L] * mp[probe_cone.P_U:probe_cone.P_U + 3]
 
     def pose(self, xi, rho, phi=0.0, speed=0.05):
-        """B's pose (R = I) with the head centre, at the current buffer state, at (xi, rho, phi)."""
-        mp, a = self.m.mp, self.aux
-        head_B = (mp[PC.P_B:PC.P_B + 3] + (mp[PC.P_L] - a[PC.X_R] - a[PC.X_S]) * mp[PC.P_U:PC.P_U + 3]
-                  + a[PC.X_D1] * mp[PC.P_V1:PC.P_V1 + 3] + a[PC.X_D2] * mp[PC.P_V2:PC.P_V2 + 3])
+        """B's pose (R = I) with the head centre, at the current buffer state, at (xi, rho, phi),
+        as the mechanism kernels take it: (p_GB_G, R_GB row-major, v_GB_G, w_GB_G) tuples."""
+        mp, a = self.m.params.p, self.aux
+        head_B = (mp[probe_cone.P_BASE:probe_cone.P_BASE + 3] + (mp[probe_cone.P_L] - a[probe_cone.X_R] - a[probe_cone.X_S]) * mp[probe_cone.P_U:probe_cone.P_U + 3]
+                  + a[probe_cone.X_D1] * mp[probe_cone.P_V1:probe_cone.P_V1 + 3] + a[probe_cone.X_D2] * mp[probe_cone.P_V2:probe_cone.P_V2 + 3])
         X = self.S + np.array([xi, rho * math.cos(phi), rho * math.sin(phi)])
-        return X - head_B, np.eye(3), np.array([speed, 0.0, 0.0]), np.zeros(3)
+        p = tuple(float(c) for c in X - head_B)
+        return p, tuple(np.eye(3).ravel()), (float(speed), 0.0, 0.0), (0.0, 0.0, 0.0)
 
     def update(self, t, xi, rho, phi=0.0, speed=0.05):
-        p, R, v, w = self.pose(xi, rho, phi, speed)
-        return K.mech_update(self.m.mtype, self.m.mp, self.md, self.aux, p, R, v, w, self.ws, t)
+        pose = self.pose(xi, rho, phi, speed)
+        dispatch.wrench(self.m.params, self.md, self.aux, pose, self.ws, np.zeros(slots.NAUX), True)
+        return dispatch.update(self.m.params, self.md, self.aux, self.ws, t)
 
     def eval(self, xi, rho, phi=0.0, speed=0.05):
-        p, R, v, w = self.pose(xi, rho, phi, speed)
-        out = np.zeros(6)
-        da = np.zeros(K.NAUX)
-        u = K.mech_eval(self.m.mtype, self.m.mp, self.md, self.aux, p, R, v, w, self.ws, out, da)
-        return u, out, da
+        pose = self.pose(xi, rho, phi, speed)
+        da = np.zeros(slots.NAUX)
+        u, F, M = dispatch.wrench(self.m.params, self.md, self.aux, pose, self.ws, da, False)
+        return u, np.array([*F, *M]), da
 
     @property
     def phase(self):
-        return int(self.md[PC.MD_PHASE])
+        return int(self.md[probe_cone.MD_PHASE])
 
 
 @settings(max_examples=80, deadline=None)
@@ -78,22 +81,22 @@ def test_latch_engages_only_inside_its_tolerances(xi, rho, phi, speed):
     s = State(m)
     s.update(0.1, xi, rho, phi, speed)
     inside = xi >= 0.0 and rho <= TOL and speed <= spec.latch.max_speed
-    assert (s.md[PC.MD_LATCHED] == 1.0) == inside
+    assert (s.md[probe_cone.MD_LATCHED] == 1.0) == inside
     if inside:
-        assert s.phase == PC.PHASE_CAPTURED and s.md[PC.MD_T_CAPTURE] == 0.1
-        assert s.md[PC.MD_HC:PC.MD_HC + 3] == pytest.approx([xi, rho * math.cos(phi), rho * math.sin(phi)], abs=1e-12)
+        assert s.phase == probe_cone.PHASE_CAPTURED and s.md[probe_cone.MD_T_CAPTURE] == 0.1
+        assert s.md[probe_cone.MD_HC:probe_cone.MD_HC + 3] == pytest.approx([xi, rho * math.cos(phi), rho * math.sin(phi)], abs=1e-12)
     else:
-        assert s.phase in (PC.PHASE_FREE, PC.PHASE_CONTACT)
+        assert s.phase in (probe_cone.PHASE_FREE, probe_cone.PHASE_CONTACT)
 
 
 def test_latch_does_not_engage_against_a_wall():
     m, _ = model(latch__radial_tolerance=0.003)
     s = State(m)
     # pressed against the bottom face: inside the radial tolerance, but touching
-    s.update(0.1, m.mp[PC.P_XIB] - m.mp[PC.P_RT] + 1e-4, 0.0)
-    assert s.md[PC.MD_LATCHED] == 0.0 and s.phase == PC.PHASE_CONTACT
+    s.update(0.1, m.params.p[probe_cone.P_XIB] - m.params.p[probe_cone.P_RT] + 1e-4, 0.0)
+    assert s.md[probe_cone.MD_LATCHED] == 0.0 and s.phase == probe_cone.PHASE_CONTACT
     s.update(0.2, 0.002, 0.0)
-    assert s.md[PC.MD_LATCHED] == 1.0
+    assert s.md[probe_cone.MD_LATCHED] == 1.0
 
 
 def test_engagement_is_continuous_in_energy_and_force():
@@ -102,48 +105,48 @@ def test_engagement_is_continuous_in_energy_and_force():
     u0, w0, _ = s.eval(0.0005, 0.0008, 0.3)
     assert u0 == 0.0 and np.abs(w0).max() == 0.0  # past the pawls, inside the clearance: nothing acts
     s.update(0.5, 0.0005, 0.0008, 0.3)
-    assert s.md[PC.MD_LATCHED] == 1.0
+    assert s.md[probe_cone.MD_LATCHED] == 1.0
     u1, w1, da = s.eval(0.0005, 0.0008, 0.3)
     assert u1 == 0.0 and np.abs(w1).max() == 0.0  # the grip starts at zero
-    assert da[PC.X_LAM] == pytest.approx(1.0 / spec.latch.closing_time)
-    assert da[PC.X_S] == 0.0  # the buffer is at rest
+    assert da[probe_cone.X_LAM] == pytest.approx(1.0 / spec.latch.closing_time)
+    assert da[probe_cone.X_S] == 0.0  # the buffer is at rest
     # half closed, the head 1 mm on: the joint pulls it back and the closing books its work
-    s.aux[PC.X_LAM] = 0.5
+    s.aux[probe_cone.X_LAM] = 0.5
     u2, w2, da = s.eval(0.0015, 0.0008, 0.3)
     assert w2[0] < 0.0 and u2 > 0.0
-    assert da[K.NXM + PC.D_LATCH] < 0.0
+    assert da[slots.NXM + probe_cone.D_LATCH] < 0.0
 
 
 def test_phases_capture_to_aligned_and_end_code():
     m, spec = model(end_on_aligned=True, alignment__hold_time=0.3)
     s = State(m)
-    assert s.update(0.01, -0.5, 0.0) == 0 and s.phase == PC.PHASE_FREE
-    assert s.update(0.02, -0.005, 0.0) == 0 and s.phase == PC.PHASE_CONTACT  # in the pawls' zone
-    assert s.md[PC.MD_T_CONTACT] == 0.02
+    assert s.update(0.01, -0.5, 0.0) == 0 and s.phase == probe_cone.PHASE_FREE
+    assert s.update(0.02, -0.005, 0.0) == 0 and s.phase == probe_cone.PHASE_CONTACT  # in the pawls' zone
+    assert s.md[probe_cone.MD_T_CONTACT] == 0.02
     s.update(0.03, 0.0002, 0.0)
-    assert s.phase == PC.PHASE_CAPTURED
-    s.aux[PC.X_LAM] = 1.0
+    assert s.phase == probe_cone.PHASE_CAPTURED
+    s.aux[probe_cone.X_LAM] = 1.0
     s.update(0.05, 0.0002, 0.0, speed=0.0)
-    assert s.phase == PC.PHASE_CUSHIONING and s.md[PC.MD_T_CUSHION] == 0.05
+    assert s.phase == probe_cone.PHASE_CUSHIONING and s.md[probe_cone.MD_T_CUSHION] == 0.05
     delay = spec.retraction.delay
     s.update(0.05 + 0.5 * delay, 0.0002, 0.0, speed=0.0)
-    assert s.md[PC.MD_RETRACTING] == 0.0
+    assert s.md[probe_cone.MD_RETRACTING] == 0.0
     s.update(0.05 + delay, 0.0002, 0.0, speed=0.0)
-    assert s.md[PC.MD_RETRACTING] == 1.0 and s.md[PC.MD_T_RET0] == 0.05 + delay
+    assert s.md[probe_cone.MD_RETRACTING] == 1.0 and s.md[probe_cone.MD_T_RET0] == 0.05 + delay
     _, _, da = s.eval(0.0002, 0.0, speed=0.0)
-    assert da[PC.X_R] == spec.retraction.speed
-    s.aux[PC.X_R] = spec.retraction.travel
+    assert da[probe_cone.X_R] == spec.retraction.speed
+    s.aux[probe_cone.X_R] = spec.retraction.travel
     s.update(3.0, 0.0002, 0.0, speed=0.0)
-    assert s.md[PC.MD_RETRACTING] == 0.0 and s.md[PC.MD_RETDONE] == 1.0 and s.md[PC.MD_T_RET1] == 3.0
+    assert s.md[probe_cone.MD_RETRACTING] == 0.0 and s.md[probe_cone.MD_RETDONE] == 1.0 and s.md[probe_cone.MD_T_RET1] == 3.0
     _, _, da = s.eval(0.0002, 0.0, speed=0.0)
-    assert da[PC.X_R] == 0.0
+    assert da[probe_cone.X_R] == 0.0
     # aligned once the tolerances hold for hold_time; moving too fast resets the clock
     assert s.update(3.1, 0.0002, 0.0, speed=0.0) == 0
     assert s.update(3.3, 0.0002, 0.0, speed=0.1) == 0
     assert s.update(3.35, 0.0002, 0.0, speed=0.0) == 0
     assert s.update(3.6, 0.0002, 0.0, speed=0.0) == 0
-    assert s.update(3.65, 0.0002, 0.0, speed=0.0) == K.END_ALIGNED
-    assert s.phase == PC.PHASE_ALIGNED and s.md[PC.MD_T_ALIGNED] == 3.65
+    assert s.update(3.65, 0.0002, 0.0, speed=0.0) == slots.END_ALIGNED
+    assert s.phase == probe_cone.PHASE_ALIGNED and s.md[probe_cone.MD_T_ALIGNED] == 3.65
 
 
 @pytest.mark.parametrize("end_on_failure", [True, False])
@@ -151,43 +154,43 @@ def test_out_of_stroke_after_capture(end_on_failure):
     m, spec = model(end_on_failure=end_on_failure)
     s = State(m)
     s.update(0.1, 0.0002, 0.0)
-    s.aux[PC.X_S] = spec.buffer.stroke_max + 1e-4
+    s.aux[probe_cone.X_S] = spec.buffer.stroke_max + 1e-4
     code = s.update(0.2, 0.0002, 0.0)
-    assert code == (K.END_OUT_OF_STROKE if end_on_failure else 0)
-    assert s.phase == PC.PHASE_OUT_OF_STROKE and s.md[PC.MD_T_FAIL] == 0.2
+    assert code == (slots.END_OUT_OF_STROKE if end_on_failure else 0)
+    assert s.phase == probe_cone.PHASE_OUT_OF_STROKE and s.md[probe_cone.MD_T_FAIL] == 0.2
     assert s.update(0.3, 0.0002, 0.0) == 0  # terminal: reported once
 
 
 def test_bounce_escape_and_timeout():
     m, spec = model()
-    xim, rt, esc = m.mp[PC.P_XIM], m.mp[PC.P_RT], spec.escape_margin
+    xim, rt, esc = m.params.p[probe_cone.P_XIM], m.params.p[probe_cone.P_RT], spec.escape_margin
     out = xim - rt - esc - 0.01
     s = State(m)
     s.update(0.1, -0.3, 0.0)
     assert s.update(0.2, out, 0.1, speed=-0.05) == 0  # never touched: not a failure
     s.update(0.3, -0.005, 0.0)  # touched (pawls)
     assert s.update(0.4, out, 0.1, speed=+0.05) == 0  # out in front, but coming in
-    assert s.update(0.5, out, 0.1, speed=-0.05) == K.END_BOUNCED_OFF
+    assert s.update(0.5, out, 0.1, speed=-0.05) == slots.END_BOUNCED_OFF
     s = State(m)
     s.update(0.3, -0.005, 0.0)
-    assert s.update(0.5, out, m.mp[PC.P_RM] + 0.05, speed=-0.05) == K.END_ESCAPED
+    assert s.update(0.5, out, m.params.p[probe_cone.P_RM] + 0.05, speed=-0.05) == slots.END_ESCAPED
     s = State(m)
     s.update(1.0, -0.005, 0.0)
     assert s.update(1.0 + spec.capture_timeout - 0.01, -0.02, 0.0) == 0
-    assert s.update(1.0 + spec.capture_timeout + 0.01, -0.02, 0.0) == K.END_NO_CAPTURE
-    assert s.phase == PC.PHASE_STALLED
+    assert s.update(1.0 + spec.capture_timeout + 0.01, -0.02, 0.0) == slots.END_NO_CAPTURE
+    assert s.phase == probe_cone.PHASE_STALLED
 
 
 def test_hunt_crossley_onset_speed_is_recorded_per_contact():
     m, _ = model()
     s = State(m)
-    xb = m.mp[PC.P_XIB] - m.mp[PC.P_RT]
+    xb = m.params.p[probe_cone.P_XIB] - m.params.p[probe_cone.P_RT]
     s.update(0.1, xb + 1e-4, 0.0, speed=0.07)  # bottom contact, approaching at 0.07
-    assert s.md[PC.MD_V0 + 3] == pytest.approx(0.07)
+    assert s.md[probe_cone.MD_V0 + 3] == pytest.approx(0.07)
     s.update(0.2, xb + 2e-4, 0.0, speed=0.01)  # still in contact: keeps the onset speed
-    assert s.md[PC.MD_V0 + 3] == pytest.approx(0.07)
+    assert s.md[probe_cone.MD_V0 + 3] == pytest.approx(0.07)
     s.update(0.3, xb - 1e-3, 0.0, speed=-0.01)  # left: forgotten
-    assert s.md[PC.MD_V0 + 3] == 0.0
+    assert s.md[probe_cone.MD_V0 + 3] == 0.0
 
 
 def test_validation_messages_name_the_field():

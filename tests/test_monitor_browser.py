@@ -164,13 +164,13 @@ def test_live_page_updates_ten_times_a_second_with_the_published_rows(live):
         assert page.locator("#dcu-state").inner_text() == "tracking"
         assert page.locator("#links").inner_text().count("rdt") == 1
         # 3D view: plate joints in G, from the plate pose of the held row
-        from sdhs.math.rotations import cardan_to_R_new
+        from sdhs.math.rotations import R_from_cardan
         from sdhs.monitor.platform_view import PlatformView
 
         view = PlatformView.from_documents({}, None)
         d = dcu_row(k)
         p = np.array([d[DCU_COLUMNS.index(c)] for c in ("p_GP_G_x", "p_GP_G_y", "p_GP_G_z")])
-        R = cardan_to_R_new([d[DCU_COLUMNS.index(c)] for c in ("phi_alpha", "phi_beta", "phi_gamma")])
+        R = R_from_cardan([d[DCU_COLUMNS.index(c)] for c in ("phi_alpha", "phi_beta", "phi_gamma")])
         pose = _js(page, "sdhsMonitor.pose")
         np.testing.assert_allclose(np.array(pose["plate_G"]), p + view.plate_P @ R.T, atol=1e-12)
         ARTIFACTS.mkdir(exist_ok=True)

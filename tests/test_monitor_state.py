@@ -16,18 +16,18 @@ import urllib.request
 import numpy as np
 import pytest
 
-from sdhs.monitor import columns as C
-from sdhs.net import packets as P
+from sdhs.monitor import columns as monitor_columns
+from sdhs.net import packets
 
 # ---- synthetic units: deterministic rows, a function of the tick k only ---------------------
 
 DCU_COLUMNS = (
-    ["t"] + list(C.WRENCH_FORCE + C.WRENCH_MOMENT + C.REL_POSITION + C.CARDAN + C.PLATE_POSITION)
+    ["t"] + list(monitor_columns.WRENCH_FORCE + monitor_columns.WRENCH_MOMENT + monitor_columns.REL_POSITION + monitor_columns.CARDAN + monitor_columns.PLATE_POSITION)
     + ["phase", "captured", "latch_closure", "dcu_state", "wake_latency_ns", "compute_ns", "overruns",
        "link_rdt_received", "link_rdt_lost", "link_rdt_late"]
 )
 SCU_COLUMNS = (
-    ["t"] + list(C.LEG_CMD + C.LEG_ACT)
+    ["t"] + list(monitor_columns.LEG_CMD + monitor_columns.LEG_ACT)
     + ["platform_state", "platform_fault_bits", "e2e_delay_ns", "link_location_received", "link_location_lost", "link_location_late",
        "wake_latency_ns", "compute_ns", "overruns"]
 )
@@ -64,7 +64,7 @@ class Units:
     def __init__(self):
         from sdhs.telemetry.stream import Publisher
 
-        self.dcu = Publisher(DCU_COLUMNS, source=1, meta={})
+        self.dcu = Publisher(DCU_COLUMNS, source=1, meta={"mechanism": "probe_cone"})  # as the unit with the phase column names it
         self.scu = Publisher(SCU_COLUMNS, source=2, meta=SCU_META)
         self.k = 0
         self.hold = threading.Event()  # set: keep publishing the same last row
@@ -115,7 +115,7 @@ def write_results(folder, rows: int = 3001, with_legs: bool = True, faults=None)
     extra = [j for j, c in enumerate(SCU_COLUMNS) if c not in DCU_COLUMNS] if with_legs else []
     cols = list(DCU_COLUMNS) + [SCU_COLUMNS[j] for j in extra]
     data = np.array([dcu_row(k) + [scu_row(k)[j] for j in extra] for k in range(rows)])
-    write_telemetry(folder / "telemetry.parquet", cols, data, meta={"scenario": "synthetic"})
+    write_telemetry(folder / "telemetry.parquet", cols, data, meta={"scenario": "synthetic", "mechanism": "probe_cone"})
     summary = {
         "name": "synthetic", "step_s": DT, "duration_s": (rows - 1) * DT, "rows": rows,
         "end": {"code": 0, "reason": "completed", "completed": True},
@@ -142,43 +142,43 @@ def wait_for(pred, timeout_s: float, what: str, every_s: float = 0.02):
 
 
 def test_timing_and_link_column_names():
-    assert C.timing_column_scale("wake_latency_ns") == ("wake_latency", 1e-3)
-    assert C.timing_column_scale("e2e_delay_ms") == ("e2e_delay", 1e3)
-    assert C.timing_column_scale("compute_s") == ("compute", 1e6)
-    assert C.timing_column_scale("wake_latency") is None
-    assert C.link_column("link_rdt_lost") == ("rdt", "lost")
-    assert C.link_column("link_dcu_scu_late") == ("dcu_scu", "late")
-    assert C.link_column("link_rdt") is None and C.link_column("leg_cmd_0") is None
+    assert monitor_columns.timing_column_scale("wake_latency_ns") == ("wake_latency", 1e-3)
+    assert monitor_columns.timing_column_scale("e2e_delay_ms") == ("e2e_delay", 1e3)
+    assert monitor_columns.timing_column_scale("compute_s") == ("compute", 1e6)
+    assert monitor_columns.timing_column_scale("wake_latency") is None
+    assert monitor_columns.link_column("link_rdt_lost") == ("rdt", "lost")
+    assert monitor_columns.link_column("link_dcu_scu_late") == ("dcu_scu", "late")
+    assert monitor_columns.link_column("link_rdt") is None and monitor_columns.link_column("leg_cmd_0") is None
 
 
 def test_stroke_limits_found_in_meta_summary_or_scenario():
-    assert C.leg_stroke_limits({"leg_length_min": 1.0, "leg_length_max": 2.0}) == (1.0, 2.0)
-    assert C.leg_stroke_limits({}, {"platform": {"limits": {"length_min": 1.38, "length_max": 2.28}}}) == (1.38, 2.28)
+    assert monitor_columns.leg_stroke_limits({"leg_length_min": 1.0, "leg_length_max": 2.0}) == (1.0, 2.0)
+    assert monitor_columns.leg_stroke_limits({}, {"platform": {"limits": {"length_min": 1.38, "length_max": 2.28}}}) == (1.38, 2.28)
     # a range that is not a range is ignored, the next document is used
-    assert C.leg_stroke_limits({"stroke_min": 2.0, "stroke_max": 1.0}, {"stroke_min": 0.1, "stroke_max": 0.2}) == (0.1, 0.2)
-    assert C.leg_stroke_limits({}, {"x": 1}) is None
+    assert monitor_columns.leg_stroke_limits({"stroke_min": 2.0, "stroke_max": 1.0}, {"stroke_min": 0.1, "stroke_max": 0.2}) == (0.1, 0.2)
+    assert monitor_columns.leg_stroke_limits({}, {"x": 1}) is None
 
 
 def test_fault_entries_from_events_and_summary():
-    f = C.fault_from_event({"kind": "fault", "t": 12.345, "reason": "sensor: NaN sample"}, 1, 2, 0.0)
+    f = monitor_columns.fault_from_event({"kind": "fault", "t": 12.345, "reason": "sensor: NaN sample"}, 1, 2, 0.0)
     assert f == {"t": 12.345, "source": "dcu", "severity": 2, "reason": "sensor: NaN sample"}
-    assert C.fault_from_event({"kind": "phase", "phase": "captured"}, 1, 0, 1.0) is None
+    assert monitor_columns.fault_from_event({"kind": "phase", "phase": "captured"}, 1, 0, 1.0) is None
     # severity 2 without a kind is a fault too; missing t takes the fallback
-    assert C.fault_from_event({"reason": "estop"}, 3, 2, 7.5)["t"] == 7.5
-    got = C.faults_from_summary({"faults": [{"t": 2.0, "reason": "b", "source": 2}, "plain text", {"t": 1.0, "reason": "a"}]})
+    assert monitor_columns.fault_from_event({"reason": "estop"}, 3, 2, 7.5)["t"] == 7.5
+    got = monitor_columns.faults_from_summary({"faults": [{"t": 2.0, "reason": "b", "source": 2}, "plain text", {"t": 1.0, "reason": "a"}]})
     assert [x["reason"] for x in got] == ["a", "b", "plain text"]
     assert got[1]["source"] == "scu"
 
 
 def test_json_safe_replaces_non_finite():
-    assert C.json_safe({"a": [1.0, float("nan")], "b": float("inf")}) == {"a": [1.0, None], "b": None}
+    assert monitor_columns.json_safe({"a": [1.0, float("nan")], "b": float("inf")}) == {"a": [1.0, None], "b": None}
 
 
 # ---- the live aggregate --------------------------------------------------------------------
 
 
 def _frame(seq, t_send_ns, values, source=1, t_origin_ns=0):
-    return P.Frame(seq, t_send_ns, t_origin_ns, P.schema_id_of(DCU_COLUMNS), source, tuple(values))
+    return packets.Frame(seq, t_send_ns, t_origin_ns, packets.schema_id_of(DCU_COLUMNS), source, tuple(values))
 
 
 def test_live_state_decimates_keeps_latest_and_never_queues():
@@ -217,12 +217,12 @@ def test_live_state_decimates_keeps_latest_and_never_queues():
 
 
 def test_live_state_pose_signals_and_faults():
-    from sdhs.math.rotations import cardan_to_R_new
+    from sdhs.math.rotations import R_from_cardan
     from sdhs.monitor.live import LiveState
 
     st = LiveState()
-    st.ingest_frame(2, list(SCU_COLUMNS), P.Frame(1, 10, 0, 0, 2, tuple(scu_row(5))), 20, SCU_META)
-    st.ingest_frame(1, list(DCU_COLUMNS), _frame(1, 10, dcu_row(5)), 20, {})
+    st.ingest_frame(2, list(SCU_COLUMNS), packets.Frame(1, 10, 0, 0, 2, tuple(scu_row(5))), 20, SCU_META)
+    st.ingest_frame(1, list(DCU_COLUMNS), _frame(1, 10, dcu_row(5)), 20, {"mechanism": "probe_cone"})
     st.ingest_event(1, 2, {"kind": "fault", "t": 0.123, "reason": "sensor: NaN sample"}, 30)
     st.ingest_event(2, 0, {"kind": "phase", "phase": "contact"}, 40)
     cur = st.new_cursor()
@@ -235,12 +235,12 @@ def test_live_state_pose_signals_and_faults():
     assert len(up["events"]) == 2
     # plate joints in G = p_GP_G + R_GB plate_P (eq. 14 with R_GP = R_GB), against a plain product
     row = dcu_row(5)
-    p = np.array([row[DCU_COLUMNS.index(c)] for c in C.PLATE_POSITION])
-    phi = np.array([row[DCU_COLUMNS.index(c)] for c in C.CARDAN])
+    p = np.array([row[DCU_COLUMNS.index(c)] for c in monitor_columns.PLATE_POSITION])
+    phi = np.array([row[DCU_COLUMNS.index(c)] for c in monitor_columns.CARDAN])
     view = st._view
-    want = np.array([p + cardan_to_R_new(phi) @ q for q in view.plate_P])
+    want = np.array([p + R_from_cardan(phi) @ q for q in view.plate_P])
     np.testing.assert_allclose(np.array(up["pose"]["plate_G"]), want, atol=1e-12)
-    R = cardan_to_R_new(phi)
+    R = R_from_cardan(phi)
     np.testing.assert_allclose(np.array(up["pose"]["probe_tip_G"]) - p, 0.5 * R[:, 0], atol=1e-12)
     # the faults are delivered once per client
     assert st.snapshot(cur)[0]["faults"] == []
@@ -253,12 +253,12 @@ def test_live_state_resets_a_source_that_changes_its_columns():
     st.ingest_frame(1, list(DCU_COLUMNS), _frame(1, 1, dcu_row(1)), 1)
     cur = st.new_cursor()
     st.snapshot(cur)
-    st.ingest_frame(1, ["t", "F_S_S_x"], P.Frame(2, 2, 0, 0, 1, (0.5, 7.0)), 2)
+    st.ingest_frame(1, ["t", "F_S_S_x"], packets.Frame(2, 2, 0, 0, 1, (0.5, 7.0)), 2)
     msgs = st.snapshot(cur)
     assert msgs[0]["type"] == "hello" and msgs[0]["sources"]["1"]["columns"] == ["t", "F_S_S_x"]
     assert msgs[1]["series"]["1"] == {"t": [0.5], "cols": {"F_S_S_x": [7.0]}}
     # a frame whose schema is not known yet is counted, not shown
-    st.ingest_frame(3, None, P.Frame(1, 3, 0, 0, 3, (1.0,)), 3)
+    st.ingest_frame(3, None, packets.Frame(1, 3, 0, 0, 3, (1.0,)), 3)
     assert st.sources[3].frames_unknown_schema == 1 and st.sources[3].latest is None
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from sdhs import build_system, load_scenario, run_ideal
+from sdhs import build_model, load_scenario, run_ideal
 from sdhs.cli import main
 
 
@@ -45,7 +45,7 @@ def test_paper_run_captures_and_matches_fig7_ranges(paper_dir):
 
 def test_paper_energy_budget_closes_and_momentum_is_conserved():
     """Integration accuracy: 1.2e-5 of the 5.9 J at 1 ms (stiff contact onsets), 3e-8 at 0.25 ms."""
-    r = run_ideal(build_system(load_scenario("paper", ["run.step=0.00025", "run.record_every=4"])))
+    r = run_ideal(build_model(load_scenario("paper", ["run.step=0.00025", "run.record_every=4"])))
     e = r.col("E_total")
     assert abs(e[-1] - e[0]) / e[0] <= 1e-6
     P = np.column_stack([r.col(f"P_N_{a}") for a in "xyz"])

@@ -8,10 +8,10 @@ from numba import njit
 from numba.core.runtime import _nrt_python, rtsys
 
 from sdhs.platform import paper_platform
-from sdhs.platform import kinematics as K
-from sdhs.platform import leg_commands as C
+from sdhs.platform import kinematics
+from sdhs.platform import leg_commands
 from sdhs.platform import limits as LM
-from sdhs.platform import servo as S
+from sdhs.platform import servo
 
 PLATFORM = paper_platform()
 
@@ -19,16 +19,16 @@ PLATFORM = paper_platform()
 @njit(cache=True)
 def _loop_ik(n, geo, p, R, L, u):
     for _ in range(n):
-        K.ik_legs(geo, p, R, L, u)
-        K.ik_lengths(geo, p, R, L)
+        kinematics.ik_legs(geo, p, R, L, u)
+        kinematics.ik_lengths(geo, p, R, L)
 
 
 @njit(cache=True)
 def _loop_jacobian(n, geo, p, R, L, J, ws):
     s = 0.0
     for _ in range(n):
-        K.leg_jacobian(geo, p, R, L, J)
-        s += K.jacobian_inverse_condition(geo, J, ws)
+        kinematics.leg_jacobian(geo, p, R, L, J)
+        s += kinematics.jacobian_inverse_condition(geo, J, ws)
     return s
 
 
@@ -37,7 +37,7 @@ def _loop_fk(n, geo, L, p, R, fko, ws, info):
     st = 0
     for k in range(n):
         p[0] += 1e-5 * (k % 3)  # a fresh warm guess each time
-        st += K.fk_solve(geo, L, p, R, fko, ws, info)
+        st += kinematics.fk_solve(geo, L, p, R, fko, ws, info)
     return st
 
 
@@ -50,12 +50,12 @@ def _loop_pose_check(n, geo, lim, p, R, ws, vals):
 
 
 @njit(cache=True)
-def _loop_commands(n, geo, lim, q, state, ws, legs, rep, sp, sstate, actual):
+def _loop_commands(n, geo, lim, q, state, ws, legs, rep, servo_p, sstate, actual):
     f = 0
     for k in range(n):
         q[0] += 1e-5
-        f |= C.location_to_leg_commands(geo, lim, q, state, ws, legs, rep)
-        f |= S.servo_step(sp, sstate, legs, actual)
+        f |= leg_commands.location_to_leg_commands(geo, lim, q, state, ws, legs, rep)
+        f |= servo.servo_step(servo_p, sstate, legs, actual)
     return f
 
 
@@ -78,16 +78,16 @@ def _cases():
     p = P.home_p_GP_G.copy()
     R = np.eye(3)
     L = P.home_legs.copy()
-    ws = np.zeros(K.NWS)
+    ws = np.zeros(kinematics.NWS)
     q = np.concatenate([p, np.zeros(3)])
     return {
         "ik": (_loop_ik, (P.geo, p, R, np.empty(6), np.empty((6, 3)))),
         "jacobian+condition": (_loop_jacobian, (P.geo, p, R, np.empty(6), np.empty((6, 6)), ws)),
-        "fk": (_loop_fk, (P.geo, L, p.copy(), R.copy(), P.fko, ws, np.empty(K.NFKI))),
+        "fk": (_loop_fk, (P.geo, L, p.copy(), R.copy(), P.fko, ws, np.empty(kinematics.NFKI))),
         "pose_check": (_loop_pose_check, (P.geo, P.lim, p, R, ws, np.empty(LM.NPV))),
         "q->legs+limiter+servo": (
             _loop_commands,
-            (P.geo, P.lim, q, P.new_limiter_state(), ws, np.empty(6), np.empty(LM.NREP), P.sp, P.new_servo_state(), np.empty(6)),
+            (P.geo, P.lim, q, P.new_limiter_state(), ws, np.empty(6), np.empty(LM.NREP), P.servo_p, P.new_servo_state(), np.empty(6)),
         ),
     }
 

@@ -17,11 +17,11 @@ def test_defaults_build_the_paper_platform():
     built = PlatformSpec().build()
     paper = paper_platform()
     assert isinstance(built, Platform)
-    for name in ("geo", "lim", "sp", "fko", "home_legs", "home_p_GP_G", "home_R_GP"):
+    for name in ("geo", "lim", "servo_p", "fko", "home_legs", "home_p_GP_G", "home_R_GP"):
         np.testing.assert_array_equal(getattr(built, name), getattr(paper, name), err_msg=name)
     with pytest.raises(dataclasses.FrozenInstanceError):
         built.dt = 2e-3
-    assert built.lim.flags.writeable is False and built.sp.flags.writeable is False
+    assert built.lim.flags.writeable is False and built.servo_p.flags.writeable is False
 
 
 def test_yaml_section_and_loop_step():

@@ -11,7 +11,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from sdhs.platform import StewartGeometry, check_pose, inverse_kinematics, paper_platform, symmetric_geometry
-from sdhs.platform import geometry as G
+from sdhs.platform import geometry
 from sdhs.platform.model import (
     PAPER_SERVO_SPEED_MAX,
     PAPER_SPEED_MAX,
@@ -54,9 +54,9 @@ def test_geometry_is_frozen_and_its_arrays_read_only():
     np.testing.assert_allclose(g.base_axis_G, np.tile([0, 0, 1.0], (6, 1)))  # normalised
     np.testing.assert_allclose(g.plate_axis_P, np.tile([1.0, 0, 0], (6, 1)))  # default +x
     # flat layout of the kernels' array
-    np.testing.assert_array_equal(g.geo[G.GEO_BASE : G.GEO_BASE + 18].reshape(6, 3), g.base_G)
-    np.testing.assert_array_equal(g.geo[G.GEO_PLATE : G.GEO_PLATE + 18].reshape(6, 3), g.plate_P)
-    assert g.geo[G.GEO_CHAR_LENGTH] == g.char_length
+    np.testing.assert_array_equal(g.geo[geometry.GEO_BASE : geometry.GEO_BASE + 18].reshape(6, 3), g.base_G)
+    np.testing.assert_array_equal(g.geo[geometry.GEO_PLATE : geometry.GEO_PLATE + 18].reshape(6, 3), g.plate_P)
+    assert g.geo[geometry.GEO_CHAR_LENGTH] == g.char_length
 
 
 def test_symmetric_layout():

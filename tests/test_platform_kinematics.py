@@ -19,7 +19,7 @@ from sdhs.platform import (
     leg_unit_vectors,
     paper_platform,
 )
-from sdhs.platform import kinematics as K
+from sdhs.platform import kinematics
 from sdhs.platform import reference as ref
 from sdhs.platform.model import PAPER_WORKSPACE_HALF_RANGE_DEG, PAPER_WORKSPACE_HALF_RANGE_M
 
@@ -205,10 +205,10 @@ def test_fk_reports_failure():
     # six legs of 0.1 m: no rigid plate of radius 0.6 fits on a base of radius 1.0
     res = forward_kinematics(GEOM, np.full(6, 0.1), HOME_P, np.eye(3))
     assert not res.converged
-    assert res.status in (K.FK_MAX_ITERATIONS, K.FK_NO_DESCENT, K.FK_SINGULAR)
+    assert res.status in (kinematics.FK_MAX_ITERATIONS, kinematics.FK_NO_DESCENT, kinematics.FK_SINGULAR)
     assert res.residual > 0.1
     bad = forward_kinematics(GEOM, [np.nan, 1, 1, 1, 1, 1], HOME_P, np.eye(3))
-    assert not bad.converged and bad.status == K.FK_BAD_INPUT and bad.iterations == 0
+    assert not bad.converged and bad.status == kinematics.FK_BAD_INPUT and bad.iterations == 0
     # a planar platform in the base plane is singular: every leg is perpendicular to x_G
     base = GEOM.base_G.copy()
     plate = GEOM.plate_P.copy()
@@ -216,10 +216,10 @@ def test_fk_reports_failure():
     flat = StewartGeometry(base, plate)
     L = inverse_kinematics(flat, np.zeros(3), np.eye(3))
     sing = forward_kinematics(flat, L, np.zeros(3), np.eye(3))
-    assert not sing.converged and sing.status == K.FK_SINGULAR
+    assert not sing.converged and sing.status == kinematics.FK_SINGULAR
     capped = forward_kinematics(GEOM, inverse_kinematics(GEOM, HOME_P + [0.3, 0.1, 0.1], np.eye(3)), HOME_P, np.eye(3),
                                 FKOptions(max_iterations=2))
-    assert not capped.converged and capped.status == K.FK_MAX_ITERATIONS and capped.iterations == 2
+    assert not capped.converged and capped.status == kinematics.FK_MAX_ITERATIONS and capped.iterations == 2
     assert "iteration limit" in capped.message
 
 
@@ -284,7 +284,7 @@ def test_symmetric_eigen_extremes_matches_numpy():
             A = rng.normal(size=(n, n))
             A = A @ A.T if rng.random() < 0.5 else A + A.T
             w = np.linalg.eigvalsh(A)
-            lmin, lmax = K.symmetric_eigen_extremes(A.copy(), n)
+            lmin, lmax = kinematics.symmetric_eigen_extremes(A.copy(), n)
             assert abs(lmin - w[0]) < 1e-12 * max(1.0, abs(w).max())
             assert abs(lmax - w[-1]) < 1e-12 * max(1.0, abs(w).max())
 
@@ -295,10 +295,10 @@ def test_rotation_exp_and_orthonormalize():
     for scale in (1e-12, 1e-7, 1e-3, 0.5, 3.0):
         w = rng.normal(size=3)
         w *= scale / np.linalg.norm(w)
-        K.rotation_exp(w[0], w[1], w[2], out)
+        kinematics.rotation_exp(w[0], w[1], w[2], out)
         np.testing.assert_allclose(out, expm(ref.skew(w)), rtol=0, atol=5e-15)
     R = Rotation.random(random_state=1).as_matrix() + 1e-9 * rng.normal(size=(3, 3))
-    K.orthonormalize(R)
+    kinematics.orthonormalize(R)
     assert np.max(np.abs(R.T @ R - np.eye(3))) < 1e-15 and np.linalg.det(R) > 0
 
 
@@ -309,10 +309,10 @@ def test_solve6_matches_numpy_and_detects_singular():
     for _ in range(20):
         A = rng.normal(size=(6, 6))
         b = rng.normal(size=6)
-        assert K.solve6(A, b, M, x)
+        assert kinematics.solve6(A, b, M, x)
         np.testing.assert_allclose(x, np.linalg.solve(A, b), rtol=1e-10, atol=1e-12)
     A[:, 2] = A[:, 0]
-    assert not K.solve6(A, b, M, x)
+    assert not kinematics.solve6(A, b, M, x)
 
 
 def test_workspace_corners_round_trip_cold_from_home():

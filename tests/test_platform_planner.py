@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from sdhs.math.rotations import cardan_to_R_new
+from sdhs.math.rotations import R_from_cardan
 from sdhs.platform import PlanError, jacobian, limit_leg_commands, paper_platform, plan_approach
 from sdhs.platform import reference as ref
 from sdhs.platform.planner import left_jacobian_so3
@@ -17,7 +17,7 @@ HOME = PLATFORM.home_p_GP_G
 # the paper's first touch: 0.028 m lateral offsets, 0.01 rad about x_G, -0.01 rad about y_G,
 # 0.1 m/s along x_G; here 0.15 m beyond home
 P_TOUCH = HOME + np.array([0.15, 0.028, 0.028])
-R_TOUCH = cardan_to_R_new([0.01, -0.01, 0.0])
+R_TOUCH = R_from_cardan([0.01, -0.01, 0.0])
 TWIST = np.array([0.1, 0.0, 0.0, 0.0, 0.0, 0.0])
 
 
@@ -47,7 +47,7 @@ def test_starts_at_rest_at_home_and_ends_at_the_touch(plan, spinning_plan):
         np.testing.assert_allclose(pl.twist[-n_cruise:], np.tile(tw, (n_cruise, 1)), atol=1e-12)
         np.testing.assert_allclose(pl.q[:, :3], pl.p_GP_G)
         for k in (0, pl.n_steps // 2, pl.n_steps):
-            np.testing.assert_allclose(cardan_to_R_new(pl.phi[k]), pl.R_GP[k], atol=1e-14)
+            np.testing.assert_allclose(R_from_cardan(pl.phi[k]), pl.R_GP[k], atol=1e-14)
 
 
 def _vee_log(R):

@@ -11,7 +11,7 @@ from scipy.spatial.transform import Rotation
 
 from sdhs.platform import paper_platform, servo_params
 from sdhs.platform import reference as ref
-from sdhs.platform import servo as S
+from sdhs.platform import servo
 
 DT = 1e-3
 HOME = 1.825
@@ -25,7 +25,7 @@ def run(sv, cmds, start=HOME):
     cmds = np.ascontiguousarray(cmds, dtype=np.float64)
     state = sv.new_state(np.broadcast_to(start, (6,)))
     out = np.empty_like(cmds)
-    flags = S.servo_run(sv.sp, state, cmds, out)
+    flags = servo.servo_run(sv.servo_p, state, cmds, out)
     return out, flags
 
 
@@ -105,11 +105,11 @@ def test_frequency_response_bandwidth_and_delay(bw, zeta, delay_ms):
 
 @pytest.mark.parametrize("zeta", [0.2, 0.5, 0.7, 1.0, 2.0])
 def test_bandwidth_definition_is_the_minus_3db_frequency(zeta):
-    wn = S.natural_frequency(15.0, zeta)
+    wn = servo.natural_frequency(15.0, zeta)
     w = 2 * np.pi * 15.0
     assert abs(wn**2 / (wn**2 - w**2 + 2j * zeta * wn * w)) == pytest.approx(1 / math.sqrt(2), abs=1e-12)
     if zeta == 0.7:
-        assert S.bandwidth_factor(0.7) == pytest.approx(1.0100, abs=1e-4)
+        assert servo.bandwidth_factor(0.7) == pytest.approx(1.0100, abs=1e-4)
 
 
 def test_speed_saturation_and_end_stops():
@@ -118,7 +118,7 @@ def test_speed_saturation_and_end_stops():
     cmds[:, 0] = HOME + 0.3
     cmds[:, 1] = HOME - 0.3
     out, flags = run(sv, cmds)
-    assert flags == S.SERVO_SPEED_SATURATED
+    assert flags == servo.SERVO_SPEED_SATURATED
     v = np.diff(np.vstack([np.full((1, 6), HOME), out]), axis=0) / DT
     assert np.abs(v).max() <= 0.4 + 1e-12
     # the big steps run at the saturated speed through their middle
@@ -131,7 +131,7 @@ def test_speed_saturation_and_end_stops():
     start = np.array([2.95, 1.05, 2.95, 1.05, 2.0, 2.0])
     cmds = np.tile([3.5, 0.2, 2.95, 1.05, 2.0, 2.0], (500, 1))
     out, flags = run(sv, cmds, start)
-    assert flags & S.SERVO_END_STOP
+    assert flags & servo.SERVO_END_STOP
     assert out[:, 0].max() == 3.0 and out[-1, 0] == 3.0
     assert out[:, 1].min() == 1.0 and out[-1, 1] == 1.0
     assert np.all(out[:, 2:] == start[2:])
@@ -170,7 +170,7 @@ def test_pose_bandwidth_equals_leg_bandwidth_for_small_motion():
         cmds = np.empty((k.size, 6))
         ik_batch(plat.geo, p_cmd, R_cmd, cmds, np.empty((k.size, 6, 3)))
         out = np.empty_like(cmds)
-        S.servo_run(sv.sp, plat.new_servo_state(), cmds, out)
+        servo.servo_run(sv.servo_p, plat.new_servo_state(), cmds, out)
         p, R = plat.home_p_GP_G.copy(), np.eye(3)
         x = np.empty((n_fit, 6))
         for j in range(n_fit):

@@ -1,17 +1,18 @@
 """The compiled docking kernels against the plain NumPy reference of tests/reference_docking.py.
 
 The paper scenario is stepped in Python with the compiled kernels the way the run loop steps it
-(classical RK4 through two_body.deriv at 1 ms, then kernel.mech_update on the accepted state)
-up to 7 s: free flight, the first touch, the tip on the cone and in the bore, the pawls, the
-capture, the latch closing, cushioning, the retraction's start and end, and the aligned state.
-At a few hundred of its states the reference must give what the kernels give:
+(classical RK4 by integrators.step at 1 ms, its first stage from two_body.rhs_kernel, then
+mechanism.dispatch.update on the accepted state's evaluation) up to 7 s: free flight, the first
+touch, the tip on the cone and in the bore, the pawls, the capture, the latch closing,
+cushioning, the retraction's start and end, and the aligned state. At a few hundred of its
+states the reference must give what the kernels give:
 
-* ``rhs`` = ``deriv``: every component of dx (bodies, aux rates, dissipation rates) and the
-  stored energy, with the discrete state the step reached the state with and with the one the
-  update left;
-* ``update`` = ``mech_update``: the same md (flags, phases and times exactly; onset speeds and
-  the capture point to 1e-9) and the same end code;
-* ``base_row`` = ``fill_row``'s base columns.
+* ``rhs`` = ``rhs_kernel`` (an integrator stage) and ``evaluate_kernel`` (an accepted state):
+  every component of dx (bodies, aux rates, dissipation rates) and the stored energy, with the
+  discrete state the step reached the state with and with the one the update left;
+* ``update`` = ``dispatch.update``: the same md (flags, phases and times exactly; onset speeds
+  and the capture point to 1e-9) and the same end code;
+* ``base_row`` = ``record_row``'s base columns.
 
 Tolerance: |reference - kernels| <= 1e-9 (|kernels| + scale), scale the component's largest
 magnitude over the compared states (for the total momenta, zero up to round-off, the bodies'
@@ -33,22 +34,33 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-import reference_docking as R
-from sdhs import build_system, load_scenario
-from sdhs.dynamics import layout as L
-from sdhs.dynamics import outputs as O
-from sdhs.dynamics.two_body import M_RGB, W_PGB, W_VGB, W_WGB, deriv, normalize_state, relative_kinematics
+import reference_docking
+from sdhs import build_model, load_scenario, make_data
+from sdhs.dynamics import bodies as BD
+from sdhs.dynamics import outputs
+from sdhs.dynamics import state
+from sdhs.dynamics.integrators import step
+from sdhs.dynamics.two_body import evaluate_kernel, rhs_kernel
+from sdhs.mechanism import dispatch
 from sdhs.mechanism import probe_cone as PC
-from sdhs.mechanism.kernel import NAUX, NXM, WS_DIAG, mech_update
-from sdhs.mechanism.slots import END_ALIGNED, END_BOUNCED_OFF, END_ESCAPED, END_NO_CAPTURE, END_NONE, END_OUT_OF_STROKE
+from sdhs.mechanism.slots import (
+    END_ALIGNED,
+    END_BOUNCED_OFF,
+    END_ESCAPED,
+    END_NO_CAPTURE,
+    END_NONE,
+    END_OUT_OF_STROKE,
+    NAUX,
+    NXM,
+    WS_DIAG,
+)
 
 RTOL = 1e-9
 DURATION = 7.0  #: s: past the aligned state (6.58 s)
-EXT = np.zeros(6)
-NDIAG = 32  #: the probe/cone's diagnostics, ws[WS_DIAG : WS_DIAG + NDIAG] (probe_cone.G_*)
+NDIAG = PC.DIAG.size  #: the probe/cone's diagnostics, mws[WS_DIAG : WS_DIAG + NDIAG] (probe_cone.G_*)
 
 STATE_NAMES = (
-    O.BASE_COLUMNS[1 : 1 + L.NBODY]
+    outputs.BASE_COLUMNS[1 : 1 + state.NBODY]
     + ["s", "d1", "d2", "lam", "r"] + [f"aux_{i}" for i in range(5, NXM)]
     + [f"E_diss_{n}" for n in PC.DISS_NAMES] + [f"diss_{i}" for i in range(len(PC.DISS_NAMES), NAUX - NXM)]
 )  # fmt: skip
@@ -63,37 +75,55 @@ def rotated_frames_scenario():
                                    f"passive.sensor.q_BS={q_BS}"])  # fmt: skip
 
 
+def mechanism_with(m, mp=None):
+    """The Model's mechanism, or one of its type with the constants mp (read-only, as a Model holds them)."""
+    if mp is None:
+        return m.mech
+    p = np.array(mp, dtype=float)
+    p.setflags(write=False)
+    return type(m.mech)(p)
+
+
 class Kernels:
-    """The compiled kernels of a System, one state at a time; ``mp`` replaces its mechanism constants."""
+    """The compiled kernels of a Model, one state at a time; ``mp`` replaces its mechanism constants."""
 
-    def __init__(self, s, mp=None):
-        self.s = s
-        self.mp = s.mech.mp if mp is None else mp
-        self.w = O.Workspace()
+    def __init__(self, m, mp=None):
+        self.m = m
+        self.mech = mechanism_with(m, mp)
+        self.d = make_data(m)
 
-    def deriv(self, x, md, dx=None):
-        s, w = self.s, self.w
-        dx = np.zeros(L.NX) if dx is None else dx
-        u = deriv(s.model, s.bp, s.mech.mtype, self.mp, md, x, EXT, w.ws, w.wm, w.mws, dx)
+    def rhs(self, x, md, dx=None):
+        """An integrator stage's dx and stored energy (rhs_kernel)."""
+        m, d = self.m, self.d
+        dx = np.zeros(state.NX) if dx is None else dx
+        u = rhs_kernel(m.dynamics, m.body, self.mech, x, md, dx, d.mws)
         return dx, u
 
-    def rates(self, xs, mds):
-        """(n, NX + 1): dx and the stored energy of each (x, md)."""
-        return np.array([np.r_[self.deriv(x, md)] for x, md in zip(xs, mds)])
+    def evaluate(self, x, md, dx=None):
+        """An accepted state's evaluation (evaluate_kernel): dx and stored energy; kinematics,
+        wrench and the mechanism's diagnostics left in the Data's scratch."""
+        m, d = self.m, self.d
+        dx = np.zeros(state.NX) if dx is None else dx
+        u = evaluate_kernel(m.dynamics, m.body, self.mech, x, md, dx, d.ws, d.wm, d.mws)
+        return dx, u
+
+    def rates(self, xs, mds, kernel="evaluate"):
+        """(n, NX + 1): dx and the stored energy of each (x, md), from ``rhs`` or ``evaluate``."""
+        f = getattr(self, kernel)
+        return np.array([np.r_[f(x, md)] for x, md in zip(xs, mds)])
 
     def update(self, x, md, t):
-        """mech_update on (x, md) at t (md changed in place): (end code, the mechanism's diagnostics)."""
-        s, w = self.s, self.w
-        relative_kinematics(s.model, s.bp, x, w.ws, w.wm)
-        code = mech_update(s.mech.mtype, self.mp, md, x[L.AUX : L.AUX + NAUX], w.ws[W_PGB : W_PGB + 3], w.wm[M_RGB],
-                           w.ws[W_VGB : W_VGB + 3], w.ws[W_WGB : W_WGB + 3], w.mws, t)  # fmt: skip
-        return code, w.mws[WS_DIAG : WS_DIAG + NDIAG].copy()
+        """dispatch.update on (x, md) at t after the state's evaluation (md changed in place):
+        (end code, the mechanism's diagnostics)."""
+        self.evaluate(x, md)
+        code = dispatch.update(self.mech, md, x[state.AUX : state.AUX + NAUX], self.d.mws, t)
+        return code, self.d.mws[WS_DIAG : WS_DIAG + NDIAG].copy()
 
     def row(self, x, md, t):
-        s, w = self.s, self.w
-        row = np.zeros(O.NCOL)
-        O.fill_row(s.model, s.bp, s.mech.mtype, self.mp, md, x, EXT, t, w.kbuf, w.xt, w.ws, w.wm, w.mws, w.xi, w.out,
-                   row)
+        m, d = self.m, self.d
+        row = np.zeros(outputs.NCOL)
+        _, stored = self.evaluate(x, md, d.kbuf[0])
+        outputs.record_row(m.dynamics, m.body, self.mech, x, md, t, stored, d.ws, d.wm, d.mws, d.xi, d.out, row)
         return row
 
 
@@ -102,25 +132,21 @@ class Run:
     accepted state x[k - 1], the md it was reached with (md_before) and the md and end code the
     update left (md_after, code), and the kernel's diagnostics of the update."""
 
-    def __init__(self, s):
-        kern = Kernels(s)
-        n, dt = s.n_steps, s.dt
+    def __init__(self, m):
+        kern = Kernels(m)
+        d = kern.d
+        n, dt = m.n_steps, m.dt
         self.t = dt * np.arange(1, n + 1)
-        self.x = np.zeros((n, L.NX))
-        self.md_before = np.zeros((n, len(s.mech.md0)))
+        self.x = np.zeros((n, state.NX))
+        self.md_before = np.zeros((n, len(m.md0)))
         self.md_after = np.zeros_like(self.md_before)
         self.code = np.zeros(n, dtype=int)
         self.diag = np.zeros((n, NDIAG))
-        self.pawl_width = s.mech.mp[PC.P_PW]
-        x, md = s.x0.copy(), s.mech.md0.copy()
-        k1, k2, k3, k4 = (np.zeros(L.NX) for _ in range(4))
+        self.pawl_width = m.mech.p[PC.P_PW]
+        x, md = m.x0.copy(), m.md0.copy()
         for k in range(n):
-            kern.deriv(x, md, k1)
-            kern.deriv(x + 0.5 * dt * k1, md, k2)
-            kern.deriv(x + 0.5 * dt * k2, md, k3)
-            kern.deriv(x + dt * k3, md, k4)
-            x += dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-            normalize_state(s.model, x)
+            kern.rhs(x, md, d.kbuf[0])
+            assert step(m.dynamics, m.integrator, dt, m.body, m.mech, x, md, d.kbuf, d.xt, d.mws)
             self.x[k], self.md_before[k] = x, md
             self.code[k], self.diag[k] = kern.update(x, md, self.t[k])
             self.md_after[k] = md
@@ -140,34 +166,34 @@ class Run:
 
 @pytest.fixture(scope="module")
 def paper():
-    """(system, run, sampled steps): every 25th step, every 5th with the tip touching a wall or in the
+    """(model, run, sampled steps): every 25th step, every 5th with the tip touching a wall or in the
     pawls, every step of the latch closing, and each step at which the update changed md with its two
     neighbours."""
-    s = build_system(load_scenario("paper", [f"run.duration={DURATION}"]))
-    run = Run(s)
-    n = s.n_steps
+    m = build_model(load_scenario("paper", [f"run.duration={DURATION}"]))
+    run = Run(m)
+    n = m.n_steps
     busy = np.nonzero(run.tip_contact() | run.in_pawls())[0]
-    lam = run.x[:, L.AUX + PC.X_LAM]
+    lam = run.x[:, state.AUX + PC.X_LAM]
     closing = np.nonzero((lam > 0.0) & (lam < 1.0))[0]
     steps = set(range(0, n, 25)) | set(busy[::5]) | set(closing) | {k + d for k in run.changed() for d in (-1, 0, 1)}
-    return s, run, np.array(sorted(k for k in steps if 0 <= k < n))
+    return m, run, np.array(sorted(k for k in steps if 0 <= k < n))
 
 
 @pytest.fixture(scope="module", params=["paper frames", "rotated frames"])
 def frames(request, paper):
-    """The System the sampled states are checked with, and the run's md in its static frame G (the
+    """The Model the sampled states are checked with, and the run's md in its static frame G (the
     capture point md[MD_HC] is stored in G)."""
-    s, run, steps = paper
+    m, run, steps = paper
     if request.param == "paper frames":
-        return s, run.md_before[steps], run.md_after[steps]
-    s2 = build_system(rotated_frames_scenario())
-    R_G2G = s2.bp[L.R_AG : L.R_AG + 9].reshape(3, 3).T @ s.bp[L.R_AG : L.R_AG + 9].reshape(3, 3)
+        return m, run.md_before[steps], run.md_after[steps]
+    m2 = build_model(rotated_frames_scenario())
+    R_G2G = BD.R_AG_of(m2.body).T @ BD.R_AG_of(m.body)
     mds = []
     for md in (run.md_before[steps], run.md_after[steps]):
         md = md.copy()
         md[:, PC.MD_HC : PC.MD_HC + 3] = md[:, PC.MD_HC : PC.MD_HC + 3] @ R_G2G.T
         mds.append(md)
-    return s2, *mds
+    return m2, *mds
 
 
 def assert_matches(got, want, names, what, scale=None):
@@ -185,23 +211,25 @@ def assert_matches(got, want, names, what, scale=None):
         )
 
 
-def compare_rhs(s, xs, mds, mp=None, what="rhs"):
-    """The reference's dx and stored energy against deriv's on each (x, md); returns the kernels' values."""
-    ref, kern = R.DockingRef.of(s, mp), Kernels(s, mp)
-    got = np.array([np.r_[R.rhs(x, md, ref)[:2]] for x, md in zip(xs, mds)])
+def compare_rhs(m, xs, mds, mp=None, what="rhs"):
+    """The reference's dx and stored energy against evaluate_kernel's and rhs_kernel's on each
+    (x, md); returns the kernels' values (evaluate_kernel's)."""
+    ref, kern = reference_docking.DockingRef.of(m, mp), Kernels(m, mp)
+    got = np.array([np.r_[reference_docking.rhs(x, md, ref)[:2]] for x, md in zip(xs, mds)])
     want = kern.rates(xs, mds)
-    assert_matches(got, want, RATE_NAMES, what)
+    assert_matches(got, want, RATE_NAMES, f"{what} (evaluate_kernel)")
+    assert_matches(got, kern.rates(xs, mds, "rhs"), RATE_NAMES, f"{what} (rhs_kernel)")
     return want
 
 
-def compare_update(s, xs, mds, ts, mp=None, what="update"):
-    """The reference's update against mech_update on copies of each md; returns (codes, md after, the
-    kernels' diagnostics)."""
-    ref, kern = R.DockingRef.of(s, mp), Kernels(s, mp)
+def compare_update(m, xs, mds, ts, mp=None, what="update"):
+    """The reference's update against dispatch.update on copies of each md; returns (codes, md after,
+    the kernels' diagnostics)."""
+    ref, kern = reference_docking.DockingRef.of(m, mp), Kernels(m, mp)
     codes, after, diags = [], [], []
     for i, (x, md, t) in enumerate(zip(xs, mds, ts)):
         md_ref, md_kern = md.copy(), md.copy()
-        code_ref = R.update(x, md_ref, t, ref)
+        code_ref = reference_docking.update(x, md_ref, t, ref)
         code_kern, diag = kern.update(x, md_kern, t)
         assert code_ref == code_kern, f"{what}: state {i} at t = {t}: end code {code_ref} != {code_kern}"
         np.testing.assert_allclose(md_ref, md_kern, rtol=RTOL, atol=1e-14, err_msg=f"{what}: state {i} at t = {t}")
@@ -212,27 +240,27 @@ def compare_update(s, xs, mds, ts, mp=None, what="update"):
     return np.array(codes), np.array(after), np.array(diags)
 
 
-def compare_rows(s, xs, mds, ts, mp=None, what="row"):
-    """The reference's base row against fill_row's base columns; returns the kernels' full rows."""
-    assert R.BASE_COLUMNS == O.BASE_COLUMNS
-    ref, kern = R.DockingRef.of(s, mp), Kernels(s, mp)
-    got = np.array([R.base_row(x, md, t, ref) for x, md, t in zip(xs, mds, ts)])
+def compare_rows(m, xs, mds, ts, mp=None, what="row"):
+    """The reference's base row against record_row's base columns; returns the kernels' full rows."""
+    assert reference_docking.BASE_COLUMNS == outputs.BASE_COLUMNS
+    ref, kern = reference_docking.DockingRef.of(m, mp), Kernels(m, mp)
+    got = np.array([reference_docking.base_row(x, md, t, ref) for x, md, t in zip(xs, mds, ts)])
     rows = np.array([kern.row(x, md, t) for x, md, t in zip(xs, mds, ts)])
     # the total momenta are zero up to round-off (the centre of mass at rest): their scale is the bodies'
-    scale = np.abs(rows[:, : O.NBASE]).max(axis=0)
-    scale[O.C_PN : O.C_PN + 6] = momentum_scale(s, xs)
-    assert_matches(got, rows[:, : O.NBASE], O.BASE_COLUMNS, what, scale)
+    scale = np.abs(rows[:, : outputs.NBASE]).max(axis=0)
+    scale[outputs.C_PN : outputs.C_PN + 6] = momentum_scale(m, xs)
+    assert_matches(got, rows[:, : outputs.NBASE], outputs.BASE_COLUMNS, what, scale)
     return rows
 
 
-def momentum_scale(s, xs):
+def momentum_scale(m, xs):
     """The largest sum of the bodies' linear (N s) and angular (N m s, about N's origin) momentum magnitudes."""
     lin, ang = 0.0, 0.0
-    for m, j, o in ((L.M_A, L.J_A, L.XA_P), (L.M_B, L.J_B, L.XB_P)):
-        m, J = s.bp[m], s.bp[j : j + 9].reshape(3, 3)
+    for im, j, o in ((BD.M_A, BD.J_A, state.XA_P), (BD.M_B, BD.J_B, state.XB_P)):
+        mass, J = m.body[im], m.body[j : j + 9].reshape(3, 3)
         p, v, w = xs[:, o : o + 3], xs[:, o + 3 : o + 6], xs[:, o + 10 : o + 13]
-        lin = lin + m * np.linalg.norm(v, axis=1)
-        ang = ang + m * np.linalg.norm(np.cross(p, v), axis=1) + np.linalg.norm(w @ J.T, axis=1)
+        lin = lin + mass * np.linalg.norm(v, axis=1)
+        ang = ang + mass * np.linalg.norm(np.cross(p, v), axis=1) + np.linalg.norm(w @ J.T, axis=1)
     return np.r_[[lin.max()] * 3, [ang.max()] * 3]
 
 
@@ -240,7 +268,7 @@ def momentum_scale(s, xs):
 
 
 def test_sampled_states_cover_every_phase_and_event(paper):
-    s, run, steps = paper
+    m, run, steps = paper
     md, diag = run.md_before[steps], run.diag[steps]
     assert {int(p) for p in md[:, PC.MD_PHASE]} == {
         PC.PHASE_FREE, PC.PHASE_CONTACT, PC.PHASE_CAPTURED, PC.PHASE_CUSHIONING, PC.PHASE_ALIGNED,
@@ -248,7 +276,7 @@ def test_sampled_states_cover_every_phase_and_event(paper):
     tip = diag[:, PC.G_SEG_D : PC.G_SEG_D + PC.NSEG] > 0.0
     assert tip[:, 1].sum() >= 10 and tip[:, 2].sum() >= 20  # the tip on the cone and in the bore
     assert run.in_pawls()[steps].sum() >= 20
-    aux = run.x[steps, L.AUX :]
+    aux = run.x[steps, state.AUX :]
     assert ((aux[:, PC.X_LAM] > 0.0) & (aux[:, PC.X_LAM] < 1.0)).sum() >= 15  # the latch closing
     assert (md[:, PC.MD_RETRACTING] > 0.0).sum() >= 50 and (md[:, PC.MD_RETDONE] > 0.0).sum() >= 10
     # every step at which the update changed md is sampled: the first touch, the onsets and ends of
@@ -262,62 +290,62 @@ def test_sampled_states_cover_every_phase_and_event(paper):
     assert onsets[:, 1].sum() >= 1 and onsets[:, 2].sum() >= 3
 
 
-def test_rhs_matches_deriv(paper, frames):
-    s, run, steps = paper
-    s_f, md_before, md_after = frames
+def test_rhs_matches_kernels(paper, frames):
+    m, run, steps = paper
+    m_f, md_before, md_after = frames
     xs = run.x[steps]
-    want = compare_rhs(s_f, xs, md_before, what="rhs, md before the update")
-    compare_rhs(s_f, xs, md_after, what="rhs, md after the update")
-    if s_f is not s:  # the same physical states: the kernels' rates do not depend on the frames G and S
-        assert_matches(want, Kernels(s).rates(xs, run.md_before[steps]), RATE_NAMES, "frame invariance")
+    want = compare_rhs(m_f, xs, md_before, what="rhs, md before the update")
+    compare_rhs(m_f, xs, md_after, what="rhs, md after the update")
+    if m_f is not m:  # the same physical states: the kernels' rates do not depend on the frames G and S
+        assert_matches(want, Kernels(m).rates(xs, run.md_before[steps]), RATE_NAMES, "frame invariance")
 
 
-def test_update_matches_mech_update(paper, frames):
-    s, run, steps = paper
-    s_f, md_before, md_after = frames
-    codes, after, _ = compare_update(s_f, run.x[steps], md_before, run.t[steps])
+def test_update_matches_dispatch_update(paper, frames):
+    m, run, steps = paper
+    m_f, md_before, md_after = frames
+    codes, after, _ = compare_update(m_f, run.x[steps], md_before, run.t[steps])
     assert (codes == END_NONE).all()
     np.testing.assert_allclose(after, md_after, rtol=RTOL, atol=1e-14)  # and the run's own md
 
 
-def test_base_row_matches_fill_row(paper, frames):
-    s, run, steps = paper
-    s_f, _, md_after = frames
-    compare_rows(s_f, run.x[steps], md_after, run.t[steps])
+def test_base_row_matches_record_row(paper, frames):
+    m, run, steps = paper
+    m_f, _, md_after = frames
+    compare_rows(m_f, run.x[steps], md_after, run.t[steps])
 
 
 # ---- constructed states --------------------------------------------------------------------------
 
 
-def placed(s, x_A, p_GB_G, R_GB, v_GB_G, w_GB_G, aux=None):
+def placed(m, x_A, p_GB_G, R_GB, v_GB_G, w_GB_G, aux=None):
     """A state (NX,) with A's inertial states from the state x_A, B at the pose and twist relative to G
     given, aux zero (or aux)."""
-    R_AG = s.bp[L.R_AG : L.R_AG + 9].reshape(3, 3)
-    R_NA = Rotation.from_quat(x_A[L.XA_Q : L.XA_Q + 4], scalar_first=True).as_matrix()
+    R_AG = BD.R_AG_of(m.body)
+    R_NA = Rotation.from_quat(x_A[state.XA_Q : state.XA_Q + 4], scalar_first=True).as_matrix()
     R_NG = R_NA @ R_AG
-    w_NA_N = R_NA @ x_A[L.XA_W : L.XA_W + 3]
-    p_AB_N = R_NA @ s.bp[L.P_AG_A : L.P_AG_A + 3] + R_NG @ p_GB_G
+    w_NA_N = R_NA @ x_A[state.XA_W : state.XA_W + 3]
+    p_AB_N = R_NA @ BD.p_AG_A_of(m.body) + R_NG @ p_GB_G
     R_NB = R_NG @ R_GB
     x = x_A.copy()
-    x[L.XB_P : L.XB_P + 3] = x_A[L.XA_P : L.XA_P + 3] + p_AB_N
-    x[L.XB_V : L.XB_V + 3] = x_A[L.XA_V : L.XA_V + 3] + np.cross(w_NA_N, p_AB_N) + R_NG @ v_GB_G
-    x[L.XB_Q : L.XB_Q + 4] = Rotation.from_matrix(R_NB).as_quat(scalar_first=True)
-    x[L.XB_W : L.XB_W + 3] = R_NB.T @ (R_NG @ w_GB_G + w_NA_N)
-    x[L.AUX :] = 0.0 if aux is None else aux
+    x[state.XB_P : state.XB_P + 3] = x_A[state.XA_P : state.XA_P + 3] + p_AB_N
+    x[state.XB_V : state.XB_V + 3] = x_A[state.XA_V : state.XA_V + 3] + np.cross(w_NA_N, p_AB_N) + R_NG @ v_GB_G
+    x[state.XB_Q : state.XB_Q + 4] = Rotation.from_matrix(R_NB).as_quat(scalar_first=True)
+    x[state.XB_W : state.XB_W + 3] = R_NB.T @ (R_NG @ w_GB_G + w_NA_N)
+    x[state.AUX :] = 0.0 if aux is None else aux
     return x
 
 
 def cone_point(mp, xi, rho, phi):
     """The point at (xi, rho, phi) of the cone's coordinates, in G."""
-    a, e1 = mp[PC.P_A : PC.P_A + 3], mp[PC.P_E1 : PC.P_E1 + 3]
-    return mp[PC.P_S : PC.P_S + 3] + xi * a + rho * (math.cos(phi) * e1 + math.sin(phi) * np.cross(a, e1))
+    a, e1 = mp[PC.P_AXIS : PC.P_AXIS + 3], mp[PC.P_E1 : PC.P_E1 + 3]
+    return mp[PC.P_SOCKET : PC.P_SOCKET + 3] + xi * a + rho * (math.cos(phi) * e1 + math.sin(phi) * np.cross(a, e1))
 
 
-def head_at(s, x_A, X_G, R_GB, v_GB_G, w_GB_G):
+def head_at(m, x_A, X_G, R_GB, v_GB_G, w_GB_G):
     """The state with the probe's (rigid, unlatched) head centre at X_G."""
-    mp = s.mech.mp
-    H_B = mp[PC.P_B : PC.P_B + 3] + mp[PC.P_L] * mp[PC.P_U : PC.P_U + 3]
-    return placed(s, x_A, X_G - R_GB @ H_B, R_GB, v_GB_G, w_GB_G)
+    mp = m.mech.p
+    H_B = mp[PC.P_BASE : PC.P_BASE + 3] + mp[PC.P_L] * mp[PC.P_U : PC.P_U + 3]
+    return placed(m, x_A, X_G - R_GB @ H_B, R_GB, v_GB_G, w_GB_G)
 
 
 def wall_cases(mp):
@@ -341,12 +369,12 @@ def wall_cases(mp):
     }
 
 
-def rod_on_rim(s, x_A, delta, tilt, phi, v, w):
+def rod_on_rim(m, x_A, delta, tilt, phi, v, w):
     """The state with the rod's axis passing delta inside its radius from the mouth rim, leaning by tilt
     towards the cone axis in the meridian plane at phi."""
-    mp = s.mech.mp
-    a = mp[PC.P_A : PC.P_A + 3]
-    e_r = cone_point(mp, 0.0, 1.0, phi) - mp[PC.P_S : PC.P_S + 3]
+    mp = m.mech.p
+    a = mp[PC.P_AXIS : PC.P_AXIS + 3]
+    e_r = cone_point(mp, 0.0, 1.0, phi) - mp[PC.P_SOCKET : PC.P_SOCKET + 3]
     C = cone_point(mp, mp[PC.P_XIM], mp[PC.P_RM], phi)
     u = math.cos(tilt) * a - math.sin(tilt) * e_r
     n_in = -(math.sin(tilt) * a + math.cos(tilt) * e_r)  # normal to u, from the rim towards the rod axis
@@ -354,7 +382,7 @@ def rod_on_rim(s, x_A, delta, tilt, phi, v, w):
     b = P - 0.8 * mp[PC.P_LROD] * u
     R0 = Rotation.align_vectors([a], [mp[PC.P_U : PC.P_U + 3]])[0]
     R_GB = (Rotation.from_rotvec(-tilt * np.cross(a, e_r)) * R0).as_matrix()
-    return placed(s, x_A, b - R_GB @ mp[PC.P_B : PC.P_B + 3], R_GB, v, w)
+    return placed(m, x_A, b - R_GB @ mp[PC.P_BASE : PC.P_BASE + 3], R_GB, v, w)
 
 
 @pytest.fixture(scope="module")
@@ -362,44 +390,44 @@ def constructed(paper):
     """Unlatched states with the tip at each wall and edge, in the pawls, and the rod on the rim; A's states
     from the run (moving and turned a little), B's twist random; md fresh (no onset speed) and with onset
     speeds recorded."""
-    s, run, _ = paper
+    m, run, _ = paper
     rng = np.random.default_rng(7)
     x_A = run.x[1200]
     md_fresh = run.md_before[1200].copy()  # in contact, before the capture
     md_v0 = md_fresh.copy()
     md_v0[PC.MD_V0 : PC.MD_V0 + 5] = 0.03
     xs, mds, labels = [], [], []
-    for label, (xi, rho) in wall_cases(s.mech.mp).items():
+    for label, (xi, rho) in wall_cases(m.mech.p).items():
         for _ in range(2):
             R_GB = Rotation.from_rotvec(rng.normal(0.0, 0.05, 3)).as_matrix()
-            x = head_at(s, x_A, cone_point(s.mech.mp, xi, rho, rng.uniform(-math.pi, math.pi)), R_GB,
+            x = head_at(m, x_A, cone_point(m.mech.p, xi, rho, rng.uniform(-math.pi, math.pi)), R_GB,
                         rng.normal(0.0, 0.05, 3), rng.normal(0.0, 0.02, 3))  # fmt: skip
             xs += [x, x]
             mds += [md_fresh, md_v0]
             labels += [label, label]
     for delta in (5e-4, 2e-3):
         for tilt in (0.5, 0.8):
-            x = rod_on_rim(s, x_A, delta, tilt, rng.uniform(-math.pi, math.pi), rng.normal(0.0, 0.05, 3),
+            x = rod_on_rim(m, x_A, delta, tilt, rng.uniform(-math.pi, math.pi), rng.normal(0.0, 0.05, 3),
                            rng.normal(0.0, 0.02, 3))  # fmt: skip
             xs += [x, x]
             mds += [md_fresh, md_v0]
             labels += ["rod", "rod"]
-    return s, np.array(xs), np.array(mds), labels
+    return m, np.array(xs), np.array(mds), labels
 
 
 def test_constructed_contacts_match(constructed):
-    s, xs, mds, labels = constructed
+    m, xs, mds, labels = constructed
     ts = np.full(len(xs), 1.2)
-    compare_rhs(s, xs, mds, what="rhs, constructed contacts")
-    _, _, diag = compare_update(s, xs, mds, ts, what="update, constructed contacts")
-    compare_rows(s, xs, mds, ts, what="row, constructed contacts")
+    compare_rhs(m, xs, mds, what="rhs, constructed contacts")
+    _, _, diag = compare_update(m, xs, mds, ts, what="update, constructed contacts")
+    compare_rows(m, xs, mds, ts, what="row, constructed contacts")
     # each case is what it says (from the kernels' diagnostics)
     touching = {lab: set() for lab in labels}
     for lab, d in zip(labels, diag):
         touching[lab] |= {k for k in range(PC.NSEG) if d[PC.G_SEG_D + k] > 0.0}
         if d[PC.G_ROD_D] > 0.0:
             touching[lab].add("rod")
-        if -s.mech.mp[PC.P_PW] <= d[PC.G_XI] <= 0.0:
+        if -m.mech.p[PC.P_PW] <= d[PC.G_XI] <= 0.0:
             touching[lab].add("pawls")
     expect = {
         "flange": {0}, "flange edge": {0}, "mouth rim": {1}, "cone": {1}, "throat": {2}, "bore": {2},
@@ -413,41 +441,41 @@ def test_constructed_contacts_match(constructed):
 def test_end_stops_and_failures_match(paper):
     """What the paper run does not reach: the buffer on its stops (force and out-of-stroke end), the
     bounce and escape out of the mouth, the stall, the aligned end, and failures not ending the run."""
-    s, run, _ = paper
-    mp = s.mech.mp
-    k_close = np.nonzero((run.x[:, L.AUX + PC.X_LAM] > 0.0) & (run.x[:, L.AUX + PC.X_LAM] < 1.0))[0][5]
+    m, run, _ = paper
+    mp = m.mech.p
+    k_close = np.nonzero((run.x[:, state.AUX + PC.X_LAM] > 0.0) & (run.x[:, state.AUX + PC.X_LAM] < 1.0))[0][5]
     k_cushion, k_contact = 3000, 1200
     cases = []  # (x, md, t, the end code expected)
     for k in (k_close, k_cushion):
         for stroke in (mp[PC.P_SMAX] + 4e-3, mp[PC.P_SMIN] - 4e-3):
             x = run.x[k].copy()
-            x[L.AUX + PC.X_S] = stroke
+            x[state.AUX + PC.X_S] = stroke
             cases.append((x, run.md_before[k], run.t[k], END_OUT_OF_STROKE))
     md_contact = run.md_before[k_contact]
     x_A = run.x[k_contact]
-    out = -0.05 * mp[PC.P_A : PC.P_A + 3]  # moving out of the cone
+    out = -0.05 * mp[PC.P_AXIS : PC.P_AXIS + 3]  # moving out of the cone
     xi_out = mp[PC.P_XIM] - mp[PC.P_RT] - mp[PC.P_ESC] - 0.02
     for rho, code in ((0.04, END_BOUNCED_OFF), (mp[PC.P_RM] + 0.05, END_ESCAPED)):
-        x = head_at(s, x_A, cone_point(mp, xi_out, rho, 0.7), np.eye(3), out, np.zeros(3))
+        x = head_at(m, x_A, cone_point(mp, xi_out, rho, 0.7), np.eye(3), out, np.zeros(3))
         cases.append((x, md_contact, run.t[k_contact], code))
     t_late = md_contact[PC.MD_T_CONTACT] + mp[PC.P_TMAX] + 0.5
     cases.append((run.x[k_contact], md_contact, t_late, END_NO_CAPTURE))
     xs, mds, ts, expect = (np.array(c) for c in zip(*cases))
 
-    compare_rhs(s, xs, mds, what="rhs, stops and failures")
-    codes, after, _ = compare_update(s, xs, mds, ts, what="update, stops and failures")
+    compare_rhs(m, xs, mds, what="rhs, stops and failures")
+    codes, after, _ = compare_update(m, xs, mds, ts, what="update, stops and failures")
     assert codes.tolist() == expect.tolist()
-    compare_rows(s, xs, mds, ts, what="row, stops and failures")
+    compare_rows(m, xs, mds, ts, what="row, stops and failures")
     # failures recorded but not ending the run, and a run ending at the aligned state
     mp_go_on = mp.copy()
     mp_go_on[PC.P_ENDF] = 0.0
-    codes, after_go_on, _ = compare_update(s, xs, mds, ts, mp_go_on, what="update, failures not ending the run")
+    codes, after_go_on, _ = compare_update(m, xs, mds, ts, mp_go_on, what="update, failures not ending the run")
     assert (codes == END_NONE).all() and np.array_equal(after_go_on[:, PC.MD_PHASE], after[:, PC.MD_PHASE])
     # a failed mechanism's update only tracks the contacts' onset speeds
-    compare_update(s, xs, after, ts + 1.0, what="update after a failure")
+    compare_update(m, xs, after, ts + 1.0, what="update after a failure")
     k_aligned = int(np.nonzero(run.md_after[:, PC.MD_PHASE] == PC.PHASE_ALIGNED)[0][0])
     mp_stop = mp.copy()
     mp_stop[PC.P_ENDA] = 1.0
-    codes, _, _ = compare_update(s, run.x[[k_aligned]], run.md_before[[k_aligned]], run.t[[k_aligned]], mp_stop,
+    codes, _, _ = compare_update(m, run.x[[k_aligned]], run.md_before[[k_aligned]], run.t[[k_aligned]], mp_stop,
                                  what="update, ending at the aligned state")  # fmt: skip
     assert codes.tolist() == [END_ALIGNED]

@@ -19,11 +19,11 @@ import pyarrow.parquet as pq
 import pytest
 
 from sdhs.cli import main
-from sdhs.report import figures as F
+from sdhs.report import figures
 from sdhs.report.decimation import minmax_rows
 from sdhs.report.html import fmt_value, render_report, report_quantities, write_report
 from sdhs.report.phases import first_entry_times, phase_segments
-from sdhs.report.run_folder import RunFolderError, read_run_folder, read_telemetry_columns
+from sdhs.telemetry.results import RunFolderError, read_run_folder, read_telemetry_columns
 
 LIMITS = (0.62, 0.98)
 
@@ -73,13 +73,13 @@ def runs(tmp_path_factory):
     return {"paper": paper, "ff": ff, "hil": hil}
 
 
-def check_figure_against_columns(fr: F.FigureResult, tel: dict) -> int:
+def check_figure_against_columns(fr: figures.FigureResult, tel: dict) -> int:
     """Every plotted curve is its column at the recorded rows, against the t column. Returns the count."""
     n = 0
     for panel, curves in fr.data.items():
         for curve, y in curves.items():
             rows = fr.rows[panel][curve]
-            ref = tel[curve] if curve in tel else (tel["E_total"] - tel["E_total"][0] if curve == F.RESIDUAL else None)
+            ref = tel[curve] if curve in tel else (tel["E_total"] - tel["E_total"][0] if curve == figures.RESIDUAL else None)
             assert ref is not None, f"{fr.name}/{panel}: {curve} is neither a column nor a known derived series"
             np.testing.assert_array_equal(y, ref[rows])
             np.testing.assert_array_equal(fr.time[panel][curve], tel["t"][rows])
@@ -90,7 +90,7 @@ def check_figure_against_columns(fr: F.FigureResult, tel: dict) -> int:
 
 def test_figures_plot_the_columns_they_claim(runs, tmp_path):
     rf = read_run_folder(runs["paper"])
-    figs = {f.name: f for f in F.make_figures(rf.tel, rf.summary, tmp_path)}
+    figs = {f.name: f for f in figures.make_figures(rf.tel, rf.summary, tmp_path)}
     # the paper's panels, each exactly one curve: its column
     assert {p: set(c) for p, c in figs["fig7"].data.items()} == {
         "a": {"F_B_G_x"}, "b": {"p_AB_G_x"}, "c": {"phi_beta"}, "d": {"p_AB_G_y"}
@@ -102,7 +102,7 @@ def test_figures_plot_the_columns_they_claim(runs, tmp_path):
     energy_curves = set(figs["energy"].data["energy"])
     assert {"E_kin", "E_stored", "E_diss", "E_total", "E_diss_buffer_dampers", "E_diss_tip_normal"} <= energy_curves
     assert "E_diss_rod_normal" not in energy_curves and any("rod_normal" in n for n in figs["energy"].notes)
-    assert set(figs["energy"].data["residual"]) == {F.RESIDUAL}
+    assert set(figs["energy"].data["residual"]) == {figures.RESIDUAL}
     assert sum(check_figure_against_columns(f, rf.tel) for f in figs.values()) >= 4 + 6 + 4 + 10
     assert not figs["platform"].drawn and "not a hil run" in figs["platform"].notes[0]
     for f in figs.values():
@@ -113,24 +113,24 @@ def test_figures_plot_the_columns_they_claim(runs, tmp_path):
 
 def test_hil_figures_overlay_measured_wrench_legs_and_loop_energy(runs, tmp_path):
     rf = read_run_folder(runs["hil"])
-    figs = {fn.__name__: fn(rf.tel, rf.summary, tmp_path) for fn in (F.wrench, F.energy)}
-    figs["platform"] = F.platform(rf.tel, rf.summary, tmp_path)
+    figs = {fn.__name__: fn(rf.tel, rf.summary, tmp_path) for fn in (figures.wrench, figures.energy)}
+    figs["platform"] = figures.platform(rf.tel, rf.summary, tmp_path)
     w = figs["wrench"]
     assert set(w.data["F_y"]) == {"F_S_S_y", "F_S_S_meas_y"} and set(w.data["M_z"]) == {"M_S_S_z", "M_S_S_meas_z"}
     p = figs["platform"]
     assert p.drawn and set(p.data) == {f"leg_{i}" for i in range(6)}
     assert set(p.data["leg_3"]) == {"leg_cmd_3", "leg_act_3"}
     assert p.meta["leg_limits"] == LIMITS
-    assert set(figs["energy"].data["residual"]) == {F.RESIDUAL, "E_loop"}
+    assert set(figs["energy"].data["residual"]) == {figures.RESIDUAL, "E_loop"}
     for f in figs.values():
         check_figure_against_columns(f, rf.tel)
 
 
 def test_scenario_platform_limits_are_found():
     scen = {"platform": {"limits": {"length_min": 0.7, "length_max": 1.1, "speed_max": 0.3}}}
-    assert F.stroke_limits({}, scen) == (0.7, 1.1)
-    assert F.stroke_limits({"platform": {"stroke_min": 0.5, "stroke_max": 0.9}}, scen) == (0.5, 0.9)
-    assert F.stroke_limits({"platform": {"stroke_min": 0.9, "stroke_max": 0.5}}) is None  # inverted: ignored
+    assert figures.stroke_limits({}, scen) == (0.7, 1.1)
+    assert figures.stroke_limits({"platform": {"stroke_min": 0.5, "stroke_max": 0.9}}, scen) == (0.5, 0.9)
+    assert figures.stroke_limits({"platform": {"stroke_min": 0.9, "stroke_max": 0.5}}) is None  # inverted: ignored
 
 
 def test_minmax_decimation_keeps_each_bucket_extremes():
@@ -166,7 +166,7 @@ def test_phase_column_segments_match_the_mechanism_times(runs):
 def test_missing_columns_are_skipped_not_fatal(tmp_path):
     t = np.linspace(0.0, 1.0, 101)
     tel = {"t": t, "F_B_G_x": np.sin(t), "E_kin": 1.0 + 0 * t}
-    figs = {f.name: f for f in F.make_figures(tel, {}, tmp_path)}
+    figs = {f.name: f for f in figures.make_figures(tel, {}, tmp_path)}
     assert figs["fig7"].drawn and set(figs["fig7"].data) == {"a"}
     notes = " ".join(figs["fig7"].notes)
     for col in ("p_AB_G_x", "phi_beta", "p_AB_G_y"):
@@ -218,8 +218,9 @@ def test_report_computes_what_the_summary_lacks_from_every_row(runs, tmp_path):
     k = 2222
     tel["F_S_S_x"][k] = 5.0e3  # one-row spike: must be the peak, in the table and in the drawn curve
     write_tel(d, tel)
-    tel = read_telemetry_columns(d / "telemetry.parquet")
-    q = {x.label: x for x in report_quantities(tel, s)}
+    rf = read_run_folder(d)  # the mechanism's type, configuration, comes from the folder's scenario
+    tel = rf.tel
+    q = {x.label: x for x in report_quantities(tel, rf.summary)}
     peak = math.sqrt(5.0e3**2 + tel["F_S_S_y"][k] ** 2 + tel["F_S_S_z"][k] ** 2)
     assert q["peak contact force |F| (at the sensor S)"].value == pytest.approx(peak, rel=1e-15)
     assert q["peak contact force |F| (at the sensor S)"].source == "telemetry"
@@ -232,7 +233,7 @@ def test_report_computes_what_the_summary_lacks_from_every_row(runs, tmp_path):
     assert q["residual (initial - final - dissipated)"].value == pytest.approx(res, abs=1e-12)
     page = render_report(read_run_folder(d), [])
     assert f">{fmt_value(peak)}<" in page and ">telemetry<" in page
-    fr = F.wrench(tel, s, tmp_path / "w")
+    fr = figures.wrench(tel, s, tmp_path / "w")
     assert fr.data["F_x"]["F_S_S_x"].max() == 5.0e3
 
 

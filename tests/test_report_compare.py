@@ -43,9 +43,11 @@ def fabricate(src: Path, dst: Path, t_shift: float = 0.0, every: int = 1, summar
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     """Results folders of ideal runs (written by the run spine, without the report: not needed here)."""
-    from sdhs.config.loader import load_scenario
-    from sdhs.runner import run_ideal, summarize, write_results
-    from sdhs.system import build_system
+    from sdhs.config.loader import load_scenario, scenario_yaml
+    from sdhs.loops.ideal import run_ideal
+    from sdhs.loops.summary import summarize
+    from sdhs.model import build_model
+    from sdhs.telemetry.results import write_results
 
     base = tmp_path_factory.mktemp("cmp")
     out = {}
@@ -55,9 +57,10 @@ def runs(tmp_path_factory):
         ("paper", "paper", ["run.duration=3"]),
     ):
         out[name] = base / name
-        r = run_ideal(build_system(load_scenario(preset, sets)))
+        spec = load_scenario(preset, sets)
+        r = run_ideal(build_model(spec))
         assert r.end_code == 0
-        write_results(r, out[name], summarize(r))
+        write_results(out[name], scenario_yaml(spec), r.columns, r.data, summarize(r), {"scenario": spec.name})
     return out
 
 

@@ -273,11 +273,11 @@ def test_step_function_directly_and_allocation_free():
     ss, rng = sensor_init(params), params.make_rng()
     out = np.zeros(6)
     w = np.full(6, 100.0)
-    f = sensor_step(params.sp, ss, rng, w, out)
+    f = sensor_step(params.sensor_p, ss, rng, w, out)
     assert isinstance(f, int)
     # a fresh (uncached) compilation, so that its LLVM IR can be inspected for heap allocation
     fresh = njit(cache=False)(sensor_step.py_func)
-    fresh(params.sp, ss, rng, w, out)
+    fresh(params.sensor_p, ss, rng, w, out)
     ir = fresh.inspect_llvm(fresh.signatures[0])
     assert "NRT_MemInfo_alloc" not in ir and "NRT_Allocate" not in ir
 
@@ -288,7 +288,7 @@ def test_sensor_run_returns_or_of_flags():
     w[1, 2] = 5.0
     out = np.empty_like(w)
     flags = np.zeros(3, dtype=np.int64)
-    assert sensor_run(params.sp, sensor_init(params), params.make_rng(), w, out, flags) == 4
+    assert sensor_run(params.sensor_p, sensor_init(params), params.make_rng(), w, out, flags) == 4
     assert list(flags) == [0, 4, 0]
 
 
@@ -315,4 +315,4 @@ def test_params_are_frozen_and_read_only():
     with pytest.raises(Exception):
         params.delay_steps = 3
     with pytest.raises(ValueError):
-        params.sp[0] = 1.0
+        params.sensor_p[0] = 1.0

@@ -45,12 +45,12 @@ def realtime_run(tmp_path_factory):
 def test_lockstep_equals_in_process_run(lockstep_run):
     from sdhs.config.loader import load_scenario
     from sdhs.loops.hil import run_hil
-    from sdhs.system import build_system
+    from sdhs.model import build_model
     from sdhs.telemetry.parquet import read_telemetry
 
     out, p, summary = lockstep_run
     d = read_telemetry(out / "telemetry.parquet")
-    r = run_hil(build_system(load_scenario(str(out / "scenario.yaml"))))
+    r = run_hil(build_model(load_scenario(str(out / "scenario.yaml")), hil=True))
     assert len(d["t"]) == r.data.shape[0] == 1201
     assert set(r.columns) <= set(d)
     for i, c in enumerate(r.columns):

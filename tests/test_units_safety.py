@@ -9,10 +9,12 @@ import time
 import numpy as np
 import pytest
 
-from sdhs.net import packets as P
-from sdhs.units.safety import FaultLog, LinkReceiver, PlatformStateMachine, SendFaults, parse_faults
+from sdhs.net import packets
+from sdhs.distributed.faults import FaultLog, SendFaults, parse_faults
+from sdhs.distributed.links import LinkReceiver
+from sdhs.distributed.safety import PlatformStateMachine
 
-S = P.PlatformState
+S = packets.PlatformState
 
 
 def _pair():
@@ -23,8 +25,8 @@ def _pair():
 
 
 def _loc(seq, t_send=None):
-    buf = bytearray(P.LOCATION.size)
-    P.pack_location(buf, seq, time.monotonic_ns() if t_send is None else t_send, 0, 0, 0, (1.0,) * 6, (0.0,) * 6)
+    buf = bytearray(packets.LOCATION.size)
+    packets.pack_location(buf, seq, time.monotonic_ns() if t_send is None else t_send, 0, 0, 0, (1.0,) * 6, (0.0,) * 6)
     return buf
 
 
@@ -42,7 +44,7 @@ def _drain(r, n_expected, timeout_s=2.0):
 def test_rejections_duplicates_late_and_stale_are_counted():
     rx, tx = _pair()
     try:
-        r = LinkReceiver("location", rx, P.unpack_location, stale_ns=50_000_000)
+        r = LinkReceiver("location", rx, packets.unpack_location, stale_ns=50_000_000)
         addr = rx.getsockname()
         bad = _loc(7)
         bad[40] ^= 0x01  # checksum mismatch
@@ -64,7 +66,7 @@ def test_rejections_duplicates_late_and_stale_are_counted():
 def test_watchdog_trips_after_n_missing_periods_once():
     rx, tx = _pair()
     try:
-        r = LinkReceiver("location", rx, P.unpack_location, watchdog_periods=20)
+        r = LinkReceiver("location", rx, packets.unpack_location, watchdog_periods=20)
         assert not any(r.period(False) for _ in range(50))  # not armed before the first datagram
         tx.sendto(bytes(_loc(1)), rx.getsockname())
         _drain(r, 1)
@@ -103,7 +105,7 @@ def test_faults_latch_until_reset_at_rest_never_resume():
     sm.command(S.ENGAGED, 0, legs, legs, rest, 0.0, 0)
     # a jump of 1 mm in one tick exceeds 0.5 m/s x 1 ms
     assert not sm.command(S.ENGAGED, 0, [1.501] + legs[1:], legs, rest, 0.001, 1)
-    assert sm.state == S.FAULT and sm.fault_bits == P.FaultBits.INVALID_COMMAND
+    assert sm.state == S.FAULT and sm.fault_bits == packets.FaultBits.INVALID_COMMAND
     # the same jump over 2 ticks of the SCU (0.5 mm/tick allowed x 2) would be valid, but a fault stays latched
     for k in range(2, 50):
         assert not sm.command(S.ENGAGED, 0, legs, legs, rest, k * 1e-3, k)
@@ -115,7 +117,7 @@ def test_faults_latch_until_reset_at_rest_never_resume():
     assert sm.state == S.IDLE and sm.fault_bits == 0
     # stroke
     assert not sm.command(S.ENGAGED, 0, [2.0001] + legs[1:], legs, rest, 0.06, 52)
-    assert sm.fault_bits & P.FaultBits.STROKE
+    assert sm.fault_bits & packets.FaultBits.STROKE
     assert [f["reason"].split()[0] for f in sm.log.faults] == ["command", "command"]
 
 
@@ -151,7 +153,7 @@ def test_send_faults_reorder_sends_the_held_datagram_after_the_next():
     assert sf.stats()["reordered"] == 1
     # on the wire: the receiver counts it late and drops it, the newer one is used
     rx, tx = _pair()
-    r = LinkReceiver("location", rx, P.unpack_location)
+    r = LinkReceiver("location", rx, packets.unpack_location)
     tx.sendto(b, rx.getsockname())
     tx.sendto(late, rx.getsockname())
     assert _drain(r, 2) == [2]
@@ -159,8 +161,8 @@ def test_send_faults_reorder_sends_the_held_datagram_after_the_next():
 
 
 def _command(seq, flags, legs, mode=S.ENGAGED):
-    buf = bytearray(P.COMMAND.size)
-    P.pack_command(buf, seq, time.monotonic_ns(), 0, mode, flags, legs, (0.0,) * 6)
+    buf = bytearray(packets.COMMAND.size)
+    packets.pack_command(buf, seq, time.monotonic_ns(), 0, mode, flags, legs, (0.0,) * 6)
     return bytes(buf)
 
 
@@ -168,7 +170,7 @@ def test_reset_over_the_network_only_at_rest_and_never_resumes_by_itself():
     """Commands over a real UDP socket into the platform adapter: a latched fault holds through
     valid commands, a reset flag is refused while the legs move, accepted at rest, and then the
     platform starts again from idle through the engage sequence (no jump back to engaged)."""
-    from sdhs.units.platform_adapter import FLAG_RESET, PlatformAdapter
+    from sdhs.distributed.platform_adapter import FLAG_RESET, PlatformAdapter
 
     rx, tx = _pair()
     scu = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -196,7 +198,7 @@ def test_reset_over_the_network_only_at_rest_and_never_resumes_by_itself():
     assert sm.state == S.ENGAGED
     # a command that jumps 1 cm in one tick latches invalid_command: the platform stops driving
     drive, _ = deliver(5, 0, [1.51] + legs[1:], rest, 0.005)
-    assert drive is None and sm.state == S.FAULT and sm.fault_bits & P.FaultBits.INVALID_COMMAND
+    assert drive is None and sm.state == S.FAULT and sm.fault_bits & packets.FaultBits.INVALID_COMMAND
     for k in range(6, 30):  # valid commands do not clear it
         drive, _ = deliver(k, 0, legs, rest, k * 1e-3)
         assert drive is None and sm.state == S.FAULT
@@ -212,15 +214,16 @@ def test_reset_over_the_network_only_at_rest_and_never_resumes_by_itself():
     # the status datagram carries the state and bits back to the SCU
     ad.send_status(36, time.monotonic_ns(), legs, rest)
     scu.settimeout(2.0)
-    st = P.unpack_status(scu.recv(4096))
+    st = packets.unpack_status(scu.recv(4096))
     assert st.state == S.ENGAGED and st.fault_bits == 0
     for s_ in (rx, tx, scu):
         s_.close()
 
 
 def test_unit_health_columns_follow_the_executive_record_and_the_trackers():
+    from sdhs.distributed.health import UnitHealth
+    from sdhs.net.sequence import LINK_COUNTERS
     from sdhs.realtime.executive import Executive, ExecutiveConfig
-    from sdhs.units.health import LINK_COUNTERS, UnitHealth
 
     class Rx:
         def __init__(self):
@@ -264,12 +267,13 @@ def test_platform_check_judges_commands_by_the_stroke_and_legs_by_the_end_stops(
     """The servo overshoots its command: with the command on the stroke's end an actual leg may
     pass it a little, inside the margin to the end stops. That is reported, not judged unsafe;
     a command outside the stroke, or a leg on its end stop, is."""
-    from sdhs import build_system, load_scenario
-    from sdhs.loops.hil import build_hil
-    from sdhs.units.supervisor import _platform_check
+    from sdhs import build_model, load_scenario
+    from sdhs.distributed.supervisor import _platform_check
+    from sdhs.model import platform_of
 
-    hs = build_hil(build_system(load_scenario("paper")))
-    lim, servo = hs.platform.limits, hs.platform.servo
+    hs = build_model(load_scenario("paper"), hil=True)
+    plat = platform_of(hs)
+    lim, servo = plat.limits, plat.servo
     assert servo.end_stop_max - lim.length_max >= 0.01  # the paper platform's margin (20 mm)
 
     def rig(legs_act, legs_cmd):

@@ -10,8 +10,8 @@ import zlib
 import numpy as np
 import pytest
 
-from sdhs.net import packets as P
-from sdhs.net import wire as W
+from sdhs.net import packets
+from sdhs.net import wire
 
 RNG_SEED = 20261213
 
@@ -23,7 +23,7 @@ def _u8(buf) -> np.ndarray:
 def _verdict_ref(decode, data):
     try:
         return "", decode(bytes(data))
-    except P.PacketError as e:
+    except packets.PacketError as e:
         return e.reason, None
 
 
@@ -53,8 +53,8 @@ def test_crc32_equals_zlib():
     rng = np.random.default_rng(RNG_SEED)
     for n in [0, 1, 3, 4, 24, 124, 132, 316, 1000]:
         data = rng.integers(0, 256, n, dtype=np.uint8)
-        assert int(W.crc32(data, n)) == zlib.crc32(data.tobytes())
-    assert int(W.crc32(np.frombuffer(b"123456789", np.uint8), 9)) == 0xCBF43926  # the CRC-32 check value
+        assert int(wire.crc32(data, n)) == zlib.crc32(data.tobytes())
+    assert int(wire.crc32(np.frombuffer(b"123456789", np.uint8), 9)) == 0xCBF43926  # the CRC-32 check value
 
 
 def _vals(rng, n=12):
@@ -65,10 +65,10 @@ def _vals(rng, n=12):
 @pytest.mark.parametrize("kind", ["location", "command", "status"])
 def test_fixed_messages_same_bytes_same_values_same_verdicts(kind):
     rng = np.random.default_rng(RNG_SEED)
-    size = {"location": P.LOCATION.size, "command": P.COMMAND.size, "status": P.STATUS.size}[kind]
+    size = {"location": packets.LOCATION.size, "command": packets.COMMAND.size, "status": packets.STATUS.size}[kind]
     ref_buf = bytearray(size)
     out = np.zeros(size + 8, dtype=np.uint8)
-    hdr = np.zeros(W.NHDR, dtype=np.int64)
+    hdr = np.zeros(wire.NHDR, dtype=np.int64)
     vals = np.zeros(12)
     for trial in range(40):
         seq = int(rng.integers(0, 2**33))  # also beyond 2^32: both wrap
@@ -76,16 +76,16 @@ def test_fixed_messages_same_bytes_same_values_same_verdicts(kind):
         a = _vals(rng)
         if kind == "status":
             echo, state, bits = int(rng.integers(0, 2**32)), int(rng.integers(0, 8)), int(rng.integers(0, 2**32))
-            P.pack_status(ref_buf, seq, ts, to, echo, state, bits, a[:6], a[6:])
-            n = W.pack_status(out, seq, ts, to, echo, state, bits, a[:6].copy(), a[6:].copy())
-            decode_ref, decode = P.unpack_status, W.decode_status
+            packets.pack_status(ref_buf, seq, ts, to, echo, state, bits, a[:6], a[6:])
+            n = wire.pack_status(out, seq, ts, to, echo, state, bits, a[:6].copy(), a[6:].copy())
+            decode_ref, decode = packets.unpack_status, wire.decode_status
             fields = (echo, state, bits)
         else:
             st, fl = int(rng.integers(0, 2**16)), int(rng.integers(0, 2**16))
-            pack_ref = P.pack_location if kind == "location" else P.pack_command
-            pack = W.pack_location if kind == "location" else W.pack_command
-            decode_ref = P.unpack_location if kind == "location" else P.unpack_command
-            decode = W.decode_location if kind == "location" else W.decode_command
+            pack_ref = packets.pack_location if kind == "location" else packets.pack_command
+            pack = wire.pack_location if kind == "location" else wire.pack_command
+            decode_ref = packets.unpack_location if kind == "location" else packets.unpack_command
+            decode = wire.decode_location if kind == "location" else wire.decode_command
             pack_ref(ref_buf, seq, ts, to, st, fl, a[:6], a[6:])
             n = pack(out, seq, ts, to, st, fl, a[:6].copy(), a[6:].copy())
             fields = (st, fl, 0)
@@ -95,15 +95,15 @@ def test_fixed_messages_same_bytes_same_values_same_verdicts(kind):
         assert np.array_equal(vals, a)
         if trial == 0:
             a[3] = math.nan  # non-finite values are refused by both
-            (P.pack_status(ref_buf, 1, 2, 3, 4, 5, 6, a[:6], a[6:]) if kind == "status"
+            (packets.pack_status(ref_buf, 1, 2, 3, 4, 5, 6, a[:6], a[6:]) if kind == "status"
              else pack_ref(ref_buf, 1, 2, 3, 4, 5, a[:6], a[6:]))
             assert _verdict_ref(decode_ref, ref_buf)[0] == "value"
-            assert W.REASONS[decode(_u8(ref_buf), size, hdr, vals)] == "value"
+            assert wire.REASONS[decode(_u8(ref_buf), size, hdr, vals)] == "value"
         for data in _mutations(bytes(ref_buf), rng, 60):
             reason, ref = _verdict_ref(decode_ref, data)
             buf = np.zeros(4096, dtype=np.uint8)
             buf[: len(data)] = np.frombuffer(data, np.uint8)
-            got = W.REASONS[decode(buf, len(data), hdr, vals)]
+            got = wire.REASONS[decode(buf, len(data), hdr, vals)]
             assert got == reason, (kind, data.hex())
             if not reason:
                 assert hdr[0] == ref.seq and hdr[1] == ref.t_send_ns and hdr[2] == ref.t_origin_ns
@@ -114,10 +114,10 @@ def test_fixed_messages_same_bytes_same_values_same_verdicts(kind):
 def test_frame_same_bytes_and_verdicts_and_nan_passes():
     rng = np.random.default_rng(RNG_SEED)
     n = 35
-    schema, source = P.schema_id_of([f"c{i}" for i in range(n)]), 3
-    packer = P.FramePacker(schema, source, n)
-    out = np.zeros(P.frame_size(n) + 16, dtype=np.uint8)
-    hdr = np.zeros(W.NHDR, dtype=np.int64)
+    schema, source = packets.schema_id_of([f"c{i}" for i in range(n)]), 3
+    packer = packets.FramePacker(schema, source, n)
+    out = np.zeros(packets.frame_size(n) + 16, dtype=np.uint8)
+    hdr = np.zeros(wire.NHDR, dtype=np.int64)
     vals = np.zeros(n)
     for trial in range(30):
         v = _vals(rng, n)
@@ -125,24 +125,24 @@ def test_frame_same_bytes_and_verdicts_and_nan_passes():
             v[7] = math.nan  # a NaN sample travels (the DCU must see it to freeze)
         seq, ts, to = int(rng.integers(0, 2**32)), int(rng.integers(0, 2**62)), int(rng.integers(0, 2**62))
         ref = bytes(packer.pack(seq, ts, to, v))
-        size = W.pack_frame(out, seq, ts, to, schema, source, v)
+        size = wire.pack_frame(out, seq, ts, to, schema, source, v)
         assert size == len(ref) and out[:size].tobytes() == ref
-        assert W.decode_frame(out, size, schema, source, hdr, vals) == 0
+        assert wire.decode_frame(out, size, schema, source, hdr, vals) == 0
         assert tuple(hdr) == (seq, ts, to, schema, source, n)
         assert np.array_equal(vals, v, equal_nan=True)
         for data in _mutations(ref, rng, 60):
             try:
-                f = P.unpack_frame(data)
+                f = packets.unpack_frame(data)
                 reason = "" if (f.schema_id == schema and f.source == source and len(f.values) == n) else "value"
-            except P.PacketError as e:
+            except packets.PacketError as e:
                 reason = e.reason
             buf = np.zeros(4096, dtype=np.uint8)
             buf[: len(data)] = np.frombuffer(data, np.uint8)
-            assert W.REASONS[W.decode_frame(buf, len(data), schema, source, hdr, vals)] == reason, data.hex()
+            assert wire.REASONS[wire.decode_frame(buf, len(data), schema, source, hdr, vals)] == reason, data.hex()
             if not reason:
                 assert np.array_equal(vals, np.array(f.values), equal_nan=True)
     # another schema, another source, another count: "value"
-    size = W.pack_frame(out, 1, 2, 3, schema, source, np.zeros(n))
-    assert W.REASONS[W.decode_frame(out, size, schema + 1, source, hdr, vals)] == "value"
-    assert W.REASONS[W.decode_frame(out, size, schema, source + 1, hdr, vals)] == "value"
-    assert W.REASONS[W.decode_frame(out, size, schema, source, hdr, np.zeros(n - 1))] == "value"
+    size = wire.pack_frame(out, 1, 2, 3, schema, source, np.zeros(n))
+    assert wire.REASONS[wire.decode_frame(out, size, schema + 1, source, hdr, vals)] == "value"
+    assert wire.REASONS[wire.decode_frame(out, size, schema, source + 1, hdr, vals)] == "value"
+    assert wire.REASONS[wire.decode_frame(out, size, schema, source, hdr, np.zeros(n - 1))] == "value"

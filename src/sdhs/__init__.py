@@ -2,9 +2,9 @@
 
 Public API (imported lazily, so that ``import sdhs`` stays fast)::
 
-    from sdhs import load_scenario, validate_scenario, build_system, run_ideal
+    from sdhs import load_scenario, build_model, run_ideal
     spec = load_scenario("free-flight-example", ["run.duration=2"])
-    result = run_ideal(build_system(spec))
+    result = run_ideal(build_model(spec))
     result.col("p_AB_G_x")
 """
 
@@ -19,10 +19,15 @@ _LAZY = {
     "validate_scenario": "sdhs.config.loader",
     "ScenarioError": "sdhs.config.loader",
     "Scenario": "sdhs.config.scenario",
-    "build_system": "sdhs.system",
-    "System": "sdhs.system",
-    "run_ideal": "sdhs.runner",
-    "RunResult": "sdhs.runner",
+    "build_model": "sdhs.model",
+    "make_data": "sdhs.model",
+    "Model": "sdhs.model",
+    "Data": "sdhs.model",
+    "ModelError": "sdhs.model",
+    "run_ideal": "sdhs.loops.ideal",
+    "run_hil": "sdhs.loops.hil",
+    "RunResult": "sdhs.loops.result",
+    "summarize": "sdhs.loops.summary",
 }
 
 

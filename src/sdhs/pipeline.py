@@ -7,13 +7,24 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from sdhs.config.loader import scenario_yaml
 from sdhs.config.scenario import Scenario
+from sdhs.loops.hil import hil_summary, run_hil
+from sdhs.loops.ideal import prepare_ideal, run_ideal
+from sdhs.loops.summary import failure_of, summarize
+from sdhs.model import build_model
+from sdhs.report import write_report
+from sdhs.telemetry.results import write_results
 
 PROGRESS_AFTER_S = 2.0  #: show a progress bar once a run has taken this long
 
 
 @dataclass
 class Outcome:
+    """What :func:`execute` returns: ``summary`` (summary.json as written), ``paths`` (kind ->
+    written file: results and report), ``headline`` (one line for the console) and
+    ``failure``."""
+
     summary: dict
     paths: dict
     headline: str
@@ -48,46 +59,32 @@ class _Progress:
 
 
 def execute(spec: Scenario, out_dir: Path, t_start: float | None = None, quiet: bool = False) -> Outcome:
-    from sdhs.runner import failure_of, run_ideal, summarize, write_results
-    from sdhs.system import build_system
-
-    system = build_system(spec)
-    prepared = None
-    if spec.run.loop != "hil":
-        from sdhs.runner import prepare_ideal
-
-        prepared = prepare_ideal(system)  # start-up: kernels loaded, buffers mapped, row thread started
+    """Build the Model of a validated scenario, run its loop (``run.loop``), write the results
+    folder (sdhs.telemetry.results) and its report; ``t_start``: the process's start (for the
+    summary's start-up time)."""
+    hil = spec.run.loop == "hil"
+    m = build_model(spec)
+    prepared = None if hil else prepare_ideal(m)  # start-up: kernels loaded, buffers mapped
     progress = _Progress(quiet)
     t_sim0 = time.perf_counter()
     try:
-        if spec.run.loop == "hil":
-            from sdhs.loops.hil import run_hil
-
-            result = run_hil(system, progress)
-        else:
-            result = run_ideal(system, progress, prepared)
+        result = run_hil(m, progress) if hil else run_ideal(m, progress, prepared)
     finally:
         progress.close()
     startup = (t_sim0 - t_start) if t_start is not None else None
     summary = summarize(result, startup)
-    if spec.run.loop == "hil":
-        from sdhs.loops.hil import hil_summary
-
+    if hil:
         summary["loop"] = "hil"
         summary["hil"] = hil_summary(result)
     failure = failure_of(result, summary)
     summary["verdict"] = "failed" if failure else "ok"
     summary["failure"] = failure
-    paths = write_results(result, out_dir, summary)
+    paths = write_results(out_dir, scenario_yaml(spec), result.columns, result.data, summary,
+                          {"scenario": spec.name, "mechanism": spec.mechanism.type})
     try:
-        from sdhs.report import write_report
-    except ImportError:  # pragma: no cover - report layer not installed
-        write_report = None
-    if write_report is not None:
-        try:
-            paths.update(write_report(out_dir))
-        except Exception as e:  # the report never decides a run's outcome
-            print(f"warning: report not written ({e})", file=sys.stderr)
+        paths.update(write_report(out_dir))
+    except Exception as e:  # the report never decides a run's outcome
+        print(f"warning: report not written ({e})", file=sys.stderr)
     e = summary["energy"]
     mech = summary["mechanism"]
     cap = ""

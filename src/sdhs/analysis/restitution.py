@@ -11,6 +11,11 @@ velocity along the contact normal (the DCU's virtual bodies in the HIL run).
 
 from __future__ import annotations
 
+from sdhs.config.loader import validate_scenario
+from sdhs.loops.hil import run_hil
+from sdhs.loops.ideal import run_ideal
+from sdhs.model import build_model
+
 import math
 
 import numpy as np
@@ -67,11 +72,17 @@ def _restitution(res) -> float:
 
 def restitution_benchmark(stiffness: float, delay_ms: float, compensation: str = "none", damping_ratio: float = 0.1,
                           step: float = 1e-3) -> dict:
-    from sdhs import build_system, run_ideal, validate_scenario
-    from sdhs.loops.hil import run_hil
+    """Run the impact through the ideal loop and the HIL loop (platform delay ``delay_ms``, ms;
+    ``compensation`` as ``hil.compensation.method``) for contact stiffness ``stiffness`` (N/m),
+    damping ratio ``damping_ratio`` and step ``step`` (s).
 
-    ideal = run_ideal(build_system(validate_scenario(impact_scenario(stiffness, damping_ratio, loop="ideal", step=step))))
-    hil = run_hil(build_system(validate_scenario(impact_scenario(stiffness, damping_ratio, delay_ms, compensation, step=step))))
+    Returns the inputs, the reduced mass (kg), the approach speed (m/s), both coefficients of
+    restitution, the HIL one's relative error to the ideal one and the HIL run's loop energy
+    ``E_loop_J`` (J). Raises RuntimeError if a run has no contact or the bodies have not separated
+    by its end, ScenarioError if the inputs make an invalid scenario.
+    """
+    ideal = run_ideal(build_model(validate_scenario(impact_scenario(stiffness, damping_ratio, loop="ideal", step=step))))
+    hil = run_hil(build_model(validate_scenario(impact_scenario(stiffness, damping_ratio, delay_ms, compensation, step=step)), hil=True))
     e_ideal = _restitution(ideal)
     e_hil = _restitution(hil)
     return {

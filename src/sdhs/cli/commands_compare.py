@@ -38,7 +38,7 @@ def compare(
         raise BadInput(f"--align: must be auto, contact or start (got {align!r})")
 
     from sdhs.report.compare import compare_runs
-    from sdhs.report.run_folder import RunFolderError
+    from sdhs.telemetry.results import RunFolderError
 
     try:
         res = compare_runs(run_a, run_b, out_dir=out, labels=lab, align_mode=align, max_lag_s=max_lag)

@@ -57,13 +57,13 @@ def run(
     except ScenarioError as e:
         raise BadInput(str(e)) from None
 
-    from sdhs.loops.hil import HilSetupError
+    from sdhs.model import ModelError
     from sdhs.pipeline import execute
 
     out_dir = out if out is not None else Path("results") / spec.name
     try:
         result = execute(spec, out_dir, t_start=_T_IMPORT, quiet=quiet)
-    except HilSetupError as e:
+    except ModelError as e:
         raise BadInput(str(e)) from None
     if not quiet:
         print(result.headline)

@@ -19,7 +19,7 @@ def _pacing(p: str) -> str:
 
 
 def _faults(items):
-    from sdhs.units.safety import parse_faults
+    from sdhs.distributed.faults import parse_faults
 
     try:
         return parse_faults(list(items))
@@ -28,7 +28,7 @@ def _faults(items):
 
 
 def _addr(text, name):
-    from sdhs.units.supervisor import parse_address
+    from sdhs.distributed.unit import parse_address
 
     try:
         return parse_address(text, name)
@@ -109,7 +109,7 @@ def rig_cmd(
         except OSError as e:
             raise BadInput(f"rig: cannot bind ({e})") from None
         return
-    from sdhs.units.rig import run_rig
+    from sdhs.distributed.rig import run_rig
 
     run_rig(_scenario_file(scenario), host, port, _addr(dcu, "--dcu"), _addr(scu, "--scu"), _pacing(pacing), record, final,
             _faults(fault), wait_go_, publish_port, _rt(rt_priority))
@@ -132,7 +132,7 @@ def scu_cmd(
     rt_priority: int = _RT_OPT,
 ) -> None:
     """The servo control unit: location -> IK -> limiter -> leg commands; parks on faults."""
-    from sdhs.units.scu import run_scu
+    from sdhs.distributed.scu import run_scu
 
     run_scu(_scenario_file(scenario), host, port, status_port, _addr(rig, "--rig"), _pacing(pacing), record, final,
             _faults(fault), wait_go_, publish_port, _watchdog(watchdog), _rt(rt_priority))
@@ -154,7 +154,7 @@ def dcu_cmd(
     rt_priority: int = _RT_OPT,
 ) -> None:
     """The docking control unit: sensor sample -> virtual bodies -> location q."""
-    from sdhs.units.dcu import run_dcu
+    from sdhs.distributed.dcu import run_dcu
 
     run_dcu(_scenario_file(scenario), host, port, _addr(scu, "--scu"), _pacing(pacing), record, final, _faults(fault),
             wait_go_, publish_port, _watchdog(watchdog), _rt(rt_priority))
@@ -175,7 +175,7 @@ def hil_cmd(
 ) -> None:
     """Distributed HIL: rig, SCU and DCU as processes over UDP; writes the results folder."""
     from sdhs.config.loader import ScenarioError, load_scenario
-    from sdhs.loops.hil import HilSetupError
+    from sdhs.model import ModelError
 
     pacing = _pacing(pacing)
     faults = _faults(fault)
@@ -192,13 +192,13 @@ def hil_cmd(
         spec = load_scenario(scenario, sets)
     except ScenarioError as e:
         raise BadInput(str(e)) from None
-    from sdhs.units.supervisor import run_distributed
+    from sdhs.distributed.supervisor import run_distributed
 
     out_dir = out if out is not None else Path("results") / f"{spec.name}-distributed"
     try:
         res = run_distributed(spec, out_dir, pacing=pacing, faults=faults, monitor=monitor, host=host, rt_priority=_rt(rt_priority),
                               monitor_wait_s=monitor_wait if monitor else 0.0)
-    except HilSetupError as e:
+    except ModelError as e:
         raise BadInput(str(e)) from None
     except TimeoutError as e:  # a unit did not start (its log in DIR/units/ says why)
         raise RunFailed(f"{e}; see {out_dir / 'units'}") from None

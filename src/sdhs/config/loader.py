@@ -17,11 +17,13 @@ class ScenarioError(ValueError):
 
 
 def preset_names() -> list[str]:
+    """The names of the presets shipped in ``sdhs.presets`` (file names without ``.yaml``), sorted."""
     files = resources.files("sdhs.presets")
     return sorted(p.name[: -len(".yaml")] for p in files.iterdir() if p.name.endswith(".yaml"))
 
 
 def preset_text(name: str) -> str:
+    """The YAML text of the preset ``name``; ScenarioError if there is no such preset."""
     if name not in preset_names():
         raise ScenarioError(f"scenario: no preset named {name!r} (presets: {', '.join(preset_names())})")
     return resources.files("sdhs.presets").joinpath(f"{name}.yaml").read_text()
@@ -98,6 +100,7 @@ def format_validation_error(e: ValidationError) -> str:
 
 
 def validate_scenario(data: dict) -> Scenario:
+    """The Scenario of a raw mapping; ScenarioError (one line, the first bad field) if it is invalid."""
     try:
         return Scenario.model_validate(data)
     except ValidationError as e:
@@ -105,6 +108,8 @@ def validate_scenario(data: dict) -> Scenario:
 
 
 def load_scenario(ref: str, sets: list[str] | None = None) -> Scenario:
+    """The validated Scenario of a YAML path or preset name ``ref``, with the ``key.path=value``
+    overrides ``sets`` applied; ScenarioError if the file, a preset, an override or the result is bad."""
     data, _ = scenario_source(ref)
     return validate_scenario(apply_overrides(data, list(sets or [])))
 

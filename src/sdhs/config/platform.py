@@ -14,7 +14,7 @@ from typing import Annotated, Literal, Union
 from pydantic import Field, model_validator
 
 from sdhs.config.types import NonNegFloat, PosFloat, Strict, Vec3
-from sdhs.platform import model as M
+from sdhs.platform import model as stewart_model
 
 Points6 = Annotated[list[Vec3], Field(min_length=6, max_length=6)]
 AngleDeg = Annotated[float, Field(gt=0.0, lt=180.0)]
@@ -24,12 +24,12 @@ class SymmetricLayoutSpec(Strict):
     """Semi-regular hexagon layout (sdhs.platform.symmetric_geometry); joint axes = leg directions at home."""
 
     type: Literal["symmetric"] = "symmetric"
-    base_radius: PosFloat = M.PAPER_BASE_RADIUS
-    plate_radius: PosFloat = M.PAPER_PLATE_RADIUS
-    base_pair_angle_deg: Annotated[float, Field(gt=0.0, lt=120.0)] = M.PAPER_BASE_PAIR_ANGLE_DEG
-    plate_pair_angle_deg: Annotated[float, Field(gt=0.0, lt=120.0)] = M.PAPER_PLATE_PAIR_ANGLE_DEG
-    plate_joint_depth: NonNegFloat = M.PAPER_PLATE_JOINT_DEPTH
-    base_joint_height: float = M.PAPER_BASE_JOINT_HEIGHT
+    base_radius: PosFloat = stewart_model.PAPER_BASE_RADIUS
+    plate_radius: PosFloat = stewart_model.PAPER_PLATE_RADIUS
+    base_pair_angle_deg: Annotated[float, Field(gt=0.0, lt=120.0)] = stewart_model.PAPER_BASE_PAIR_ANGLE_DEG
+    plate_pair_angle_deg: Annotated[float, Field(gt=0.0, lt=120.0)] = stewart_model.PAPER_PLATE_PAIR_ANGLE_DEG
+    plate_joint_depth: NonNegFloat = stewart_model.PAPER_PLATE_JOINT_DEPTH
+    base_joint_height: float = stewart_model.PAPER_BASE_JOINT_HEIGHT
 
 
 class ExplicitLayoutSpec(Strict):
@@ -49,13 +49,13 @@ class ExplicitLayoutSpec(Strict):
 class PlatformLimitsSpec(Strict):
     """Leg command limits and the workspace's joint-angle and conditioning limits."""
 
-    length_min: PosFloat = M.PAPER_LENGTH_MIN
-    length_max: PosFloat = M.PAPER_LENGTH_MAX
-    speed_max: PosFloat = M.PAPER_SPEED_MAX
-    accel_max: PosFloat = M.PAPER_ACCEL_MAX
-    base_joint_angle_max_deg: AngleDeg = M.PAPER_BASE_JOINT_ANGLE_MAX_DEG
-    plate_joint_angle_max_deg: AngleDeg = M.PAPER_PLATE_JOINT_ANGLE_MAX_DEG
-    inverse_condition_min: Annotated[float, Field(ge=0.0, lt=1.0)] = M.PAPER_INVERSE_CONDITION_MIN
+    length_min: PosFloat = stewart_model.PAPER_LENGTH_MIN
+    length_max: PosFloat = stewart_model.PAPER_LENGTH_MAX
+    speed_max: PosFloat = stewart_model.PAPER_SPEED_MAX
+    accel_max: PosFloat = stewart_model.PAPER_ACCEL_MAX
+    base_joint_angle_max_deg: AngleDeg = stewart_model.PAPER_BASE_JOINT_ANGLE_MAX_DEG
+    plate_joint_angle_max_deg: AngleDeg = stewart_model.PAPER_PLATE_JOINT_ANGLE_MAX_DEG
+    inverse_condition_min: Annotated[float, Field(ge=0.0, lt=1.0)] = stewart_model.PAPER_INVERSE_CONDITION_MIN
 
     @model_validator(mode="after")
     def _check_range(self):
@@ -69,12 +69,12 @@ class PlatformLimitsSpec(Strict):
 class ServoSpec(Strict):
     """Hydraulic actuator servo model; bandwidth is the -3 dB frequency of each leg's closed loop."""
 
-    bandwidth_hz: PosFloat = M.PAPER_SERVO_BANDWIDTH_HZ
-    damping_ratio: PosFloat = M.PAPER_SERVO_DAMPING_RATIO
-    delay_ms: NonNegFloat = M.PAPER_SERVO_DELAY_MS
-    speed_max: PosFloat = M.PAPER_SERVO_SPEED_MAX
-    end_stop_margin: NonNegFloat = M.PAPER_END_STOP_MARGIN
-    substeps: Annotated[int, Field(ge=1, le=1000)] = M.PAPER_SERVO_SUBSTEPS
+    bandwidth_hz: PosFloat = stewart_model.PAPER_SERVO_BANDWIDTH_HZ
+    damping_ratio: PosFloat = stewart_model.PAPER_SERVO_DAMPING_RATIO
+    delay_ms: NonNegFloat = stewart_model.PAPER_SERVO_DELAY_MS
+    speed_max: PosFloat = stewart_model.PAPER_SERVO_SPEED_MAX
+    end_stop_margin: NonNegFloat = stewart_model.PAPER_END_STOP_MARGIN
+    substeps: Annotated[int, Field(ge=1, le=1000)] = stewart_model.PAPER_SERVO_SUBSTEPS
 
 
 class ForwardKinematicsSpec(Strict):
@@ -94,7 +94,7 @@ class PlatformSpec(Strict):
     """The ``platform`` section. Home pose: R_GP = I, p_GP_G = (home_height, 0, 0)."""
 
     layout: Layout = Field(default_factory=SymmetricLayoutSpec)
-    home_height: PosFloat = M.PAPER_HOME_HEIGHT
+    home_height: PosFloat = stewart_model.PAPER_HOME_HEIGHT
     limits: PlatformLimitsSpec = Field(default_factory=PlatformLimitsSpec)
     servo: ServoSpec = Field(default_factory=ServoSpec)
     forward_kinematics: ForwardKinematicsSpec = Field(default_factory=ForwardKinematicsSpec)
@@ -104,7 +104,7 @@ class PlatformSpec(Strict):
         self.build()
         return self
 
-    def build(self, dt_ns: int = 1_000_000) -> M.Platform:
+    def build(self, dt_ns: int = 1_000_000) -> stewart_model.Platform:
         """The frozen :class:`sdhs.platform.Platform` for loop step ``dt_ns`` (ns).
 
         Raises ValueError with a message starting with the field path (``platform.…``).
@@ -171,7 +171,7 @@ class PlatformSpec(Strict):
                 substeps=sv.substeps,
             )
             fk_options = FKOptions(fk.max_iterations, fk.tol_length, fk.tol_step, fk.max_step_position, fk.max_step_rotation)
-            return M.Platform(
+            return stewart_model.Platform(
                 geometry=geometry,
                 limits=limits,
                 servo=servo,

@@ -23,7 +23,7 @@ from sdhs.config.hil import HilSpec
 from sdhs.config.platform import PlatformSpec
 from sdhs.config.sensor import SensorSpec
 from sdhs.config.types import Mat3, PosFloat, Quat, Strict, Vec3
-from sdhs.dynamics.params import validate_inertia
+from sdhs.math.inertia import validate_inertia
 
 def _unit_quat(q):
     n = float(np.linalg.norm(q))
@@ -113,6 +113,9 @@ class InitialSpec(Strict):
 
 
 class Scenario(Strict):
+    """A whole scenario (docs/scenario.md): its name (letters, digits, ``_ . -``), the run, the
+    two bodies, the mechanism, initial conditions, sensor, platform and HIL settings."""
+
     name: str = Field(..., min_length=1, pattern=r"^[A-Za-z0-9_.\-]+$")
     description: str = ""
     run: RunSpec = RunSpec()

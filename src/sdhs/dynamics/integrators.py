@@ -8,30 +8,29 @@
   runs estimates RK4's error.
 
 The wrench is re-evaluated at every stage (the mechanism sees the stage state). For the DCU
-(``mtype = EXTERNAL``) the measured wrench in S is held constant over the step (zero-order hold
-of the sensor sample). Quaternions are renormalised after the step.
+(a :class:`sdhs.dynamics.two_body.Measured` source) the measured wrench in S is held constant
+over the step (zero-order hold of the sensor sample). Quaternions are renormalised after the
+step.
 
-The first stage of both methods is f at the step's initial state: :func:`integrate_step`
-evaluates it, :func:`integrate_step_k1` takes it from a caller that has already evaluated that
-state (the ideal loop does, for the events and the telemetry row). The other stages use
-:func:`sdhs.dynamics.two_body.deriv_stage` (the same f, without filling the scratch ws with the
-stage's kinematics, which nobody reads): after a step, ws holds no defined kinematics unless the
-caller recomputes them (every loop does).
+The first stage of both methods is f at the step's initial state, which every loop has already
+evaluated (:func:`sdhs.dynamics.two_body.evaluate`: for the mechanism's events, the telemetry
+row or the DCU's location): :func:`step` takes it in ``kbuf[0]``. The other stages use
+:func:`sdhs.dynamics.two_body.rhs`.
 """
 
 from __future__ import annotations
 
 from numba import njit
 
-from sdhs.dynamics import layout as L
+from sdhs.dynamics.state import RK6
+from sdhs.dynamics.two_body import all_finite, normalize_state, rhs
 from sdhs.math.fp import FAST
-from sdhs.dynamics.two_body import all_finite, deriv, deriv_stage, normalize_state
 
 NSTAGE_MAX = 7
 
 
 @njit(cache=True, inline="always")
-def _rk4(model, bp, mtype, mp, md, x, ext, dt, kbuf, xt, ws, wm, mws):
+def _rk4(dyn, bp, src, x, md, dt, kbuf, xt, mws):
     """RK4 stages 2-4 and the update; the first stage k1 = f(x) is in kbuf[0]."""
     n = x.shape[0]
     k1 = kbuf[0]
@@ -40,20 +39,20 @@ def _rk4(model, bp, mtype, mp, md, x, ext, dt, kbuf, xt, ws, wm, mws):
     k4 = kbuf[3]
     for i in range(n):
         xt[i] = x[i] + 0.5 * dt * k1[i]
-    deriv_stage(model, bp, mtype, mp, md, xt, ext, ws, wm, mws, k2)
+    rhs(dyn, bp, src, xt, md, k2, mws)
     for i in range(n):
         xt[i] = x[i] + 0.5 * dt * k2[i]
-    deriv_stage(model, bp, mtype, mp, md, xt, ext, ws, wm, mws, k3)
+    rhs(dyn, bp, src, xt, md, k3, mws)
     for i in range(n):
         xt[i] = x[i] + dt * k3[i]
-    deriv_stage(model, bp, mtype, mp, md, xt, ext, ws, wm, mws, k4)
+    rhs(dyn, bp, src, xt, md, k4, mws)
     h6 = dt / 6.0
     for i in range(n):
         x[i] += h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
 @njit(cache=True, inline="always")
-def _rk6(model, bp, mtype, mp, md, x, ext, dt, kbuf, xt, ws, wm, mws):
+def _rk6(dyn, bp, src, x, md, dt, kbuf, xt, mws):
     """RK6 stages 2-7 and the update; the first stage k1 = f(x) is in kbuf[0]."""
     n = x.shape[0]
     a1 = 1.0 / 3.0
@@ -65,55 +64,45 @@ def _rk6(model, bp, mtype, mp, md, x, ext, dt, kbuf, xt, ws, wm, mws):
     k = kbuf
     for i in range(n):
         xt[i] = x[i] + dt * a1 * k[0, i]
-    deriv_stage(model, bp, mtype, mp, md, xt, ext, ws, wm, mws, k[1])
+    rhs(dyn, bp, src, xt, md, k[1], mws)
     for i in range(n):
         xt[i] = x[i] + dt * (a20 * k[0, i] + a21 * k[1, i])
-    deriv_stage(model, bp, mtype, mp, md, xt, ext, ws, wm, mws, k[2])
+    rhs(dyn, bp, src, xt, md, k[2], mws)
     for i in range(n):
         xt[i] = x[i] + dt * (a30 * k[0, i] + a31 * k[1, i] + a32 * k[2, i])
-    deriv_stage(model, bp, mtype, mp, md, xt, ext, ws, wm, mws, k[3])
+    rhs(dyn, bp, src, xt, md, k[3], mws)
     for i in range(n):
         xt[i] = x[i] + dt * (a40 * k[0, i] + a41 * k[1, i] + a42 * k[2, i] + a43 * k[3, i])
-    deriv_stage(model, bp, mtype, mp, md, xt, ext, ws, wm, mws, k[4])
+    rhs(dyn, bp, src, xt, md, k[4], mws)
     for i in range(n):
         xt[i] = x[i] + dt * (a50 * k[0, i] + a51 * k[1, i] + a52 * k[2, i] + a53 * k[3, i] + a54 * k[4, i])
-    deriv_stage(model, bp, mtype, mp, md, xt, ext, ws, wm, mws, k[5])
+    rhs(dyn, bp, src, xt, md, k[5], mws)
     for i in range(n):
         xt[i] = x[i] + dt * (
             a60 * k[0, i] + a61 * k[1, i] + a62 * k[2, i] + a63 * k[3, i] + a64 * k[4, i] + a65 * k[5, i]
         )
-    deriv_stage(model, bp, mtype, mp, md, xt, ext, ws, wm, mws, k[6])
+    rhs(dyn, bp, src, xt, md, k[6], mws)
     b0, b2, b3, b4, b5, b6 = 11.0 / 120.0, 27.0 / 40.0, 27.0 / 40.0, -4.0 / 15.0, -4.0 / 15.0, 11.0 / 120.0
     for i in range(n):
         x[i] += dt * (b0 * k[0, i] + b2 * k[2, i] + b3 * k[3, i] + b4 * k[4, i] + b5 * k[5, i] + b6 * k[6, i])
 
 
-@njit(cache=True, _nrt=False)
-def integrate_step(model, integ, bp, mtype, mp, md, x, ext, dt, kbuf, xt, ws, wm, mws):
-    """Advance x by one step dt in place with the chosen integrator, then renormalise; returns
-    True if the new state is finite (as :func:`integrate_step_k1`)."""
-    deriv(model, bp, mtype, mp, md, x, ext, ws, wm, mws, kbuf[0])
-    return integrate_step_k1(model, integ, bp, mtype, mp, md, x, ext, dt, kbuf, xt, ws, wm, mws)
-
-
 @njit(cache=True, _nrt=False, fastmath=FAST)
-def integrate_step_k1(model, integ, bp, mtype, mp, md, x, ext, dt, kbuf, xt, ws, wm, mws):
-    """:func:`integrate_step` with the first stage f(x) already in kbuf[0].
+def step(dyn, integ, dt, bp, src, x, md, kbuf, xt, mws):
+    """Advance x (NX,) of model ``dyn`` by one step dt (s) in place with the integrator ``integ``
+    (RK4 / RK6), the bodies ``bp`` and the wrench source ``src`` (sdhs.dynamics.two_body.rhs), the
+    first stage f(x) already in kbuf[0] (NSTAGE_MAX, NX); then renormalise the quaternions. ``xt``
+    (NX,) and ``mws`` are scratch. Returns True if the new state is finite (no NaN or infinity).
 
-    Both methods start with f at the step's initial state, which the ideal loop has already
-    evaluated (for the mechanism's events and the telemetry row of that state, with the same md):
-    it passes it on instead of evaluating it twice.
-
-    Returns True if the new state is finite (no NaN or infinity). The state is checked before its
-    quaternions are renormalised, while the vector stores of the update are still the latest
-    writes of x: a check after the renormalisation's scalar stores would load them before they
-    have left the store buffer, a stall of about 8 ns a step. The renormalisation keeps a finite
+    The state is checked before its quaternions are renormalised, while the vector stores of the
+    update are still the latest writes of x (a check after the renormalisation's scalar stores
+    would load them before they have left the store buffer); the renormalisation keeps a finite
     state finite when the norms it divides by are finite and not zero (checked as well).
     """
-    if integ == L.RK6:
-        _rk6(model, bp, mtype, mp, md, x, ext, dt, kbuf, xt, ws, wm, mws)
+    if integ == RK6:
+        _rk6(dyn, bp, src, x, md, dt, kbuf, xt, mws)
     else:
-        _rk4(model, bp, mtype, mp, md, x, ext, dt, kbuf, xt, ws, wm, mws)
+        _rk4(dyn, bp, src, x, md, dt, kbuf, xt, mws)
     finite = all_finite(x)
-    n = normalize_state(model, x)
+    n = normalize_state(dyn, x)
     return finite and n > 1e-300 and n < 1e300

@@ -1,64 +1,85 @@
-"""Per-step outputs of the docking dynamics: the telemetry row and the DCU's location q.
+"""Per-step outputs of the docking dynamics: the telemetry row and the DCU's platform location q.
 
-The base telemetry columns (docs/telemetry.md) are, in order, :data:`BASE_COLUMNS`; the
-mechanism's dissipation accumulators (``E_diss_<element>``) and its own telemetry values
-follow (names from :class:`sdhs.mechanism.build.MechanismModel`).
+The row's layout is :data:`ROW` (docs/telemetry.md's column table is made from it): the base
+columns, then the mechanism's :data:`NDISS` energy accumulators (``E_diss_<element>``) and its
+:data:`NTEL` own values, named per type (:func:`column_names`).
 """
 
 from __future__ import annotations
 
-import numpy as np
 from numba import njit
+from numba.extending import overload
 
-from sdhs.dynamics import layout as L
-from sdhs.dynamics.integrators import NSTAGE_MAX
+from sdhs.dynamics import bodies
+from sdhs.dynamics.state import AUX, NBODY, PAPER_CODE, XP_PHI
 from sdhs.dynamics.two_body import (
     M_RGB,
     W_F,
     W_PAB,
-    W_PGB,
+    W_RGB,
     W_VGB,
     W_WGB,
-    body_to_sensor_wrench,
-    deriv_diag,
+    _is_measured,
     inertial_states_from_kinematics,
     kinetic_energy,
     momentum,
     plate_location,
-    relative_kinematics,
+    wrench_to_sensor,
 )
+from sdhs.layout import Block, Layout, quat, scalar, vec3
 from sdhs.math.rotations import R_to_cardan_yzx
-from sdhs.mechanism.kernel import NAUX, NDISS, NTEL, NWS, NXM, mech_telemetry_diag
+from sdhs.mechanism import dispatch as mechanism
+from sdhs.mechanism.slots import NAUX, NDISS, NTEL, NXM
 
-
-def _xyz(name):
-    return [f"{name}_{a}" for a in "xyz"]
-
-
-BASE_COLUMNS: list[str] = (
-    ["t"]
-    + _xyz("p_NA_N") + _xyz("v_NA_N") + [f"q_NA_{a}" for a in "wxyz"] + _xyz("w_NA_A")
-    + _xyz("p_NB_N") + _xyz("v_NB_N") + [f"q_NB_{a}" for a in "wxyz"] + _xyz("w_NB_B")
-    + _xyz("p_AB_G") + _xyz("v_AB_G") + ["phi_alpha", "phi_beta", "phi_gamma"] + _xyz("w_AB_B")
-    + _xyz("p_GP_G")
-    + _xyz("F_B_G") + _xyz("M_B_G") + _xyz("F_S_S") + _xyz("M_S_S")
-    + ["E_kin", "E_stored", "E_diss", "E_total"]
-    + _xyz("P_N") + _xyz("L_N")
-)  # fmt: skip
-C_T = 0
-C_PAB = BASE_COLUMNS.index("p_AB_G_x")
-C_VAB = BASE_COLUMNS.index("v_AB_G_x")
-C_PHI = BASE_COLUMNS.index("phi_alpha")
-C_WAB = BASE_COLUMNS.index("w_AB_B_x")
-C_PGP = BASE_COLUMNS.index("p_GP_G_x")
-C_FBG = BASE_COLUMNS.index("F_B_G_x")
-C_FSS = BASE_COLUMNS.index("F_S_S_x")
-C_EKIN = BASE_COLUMNS.index("E_kin")
-C_PN = BASE_COLUMNS.index("P_N_x")
-NBASE = len(BASE_COLUMNS)
-C_DISS = NBASE
-C_TEL = NBASE + NDISS
-NCOL = NBASE + NDISS + NTEL
+ROW = Layout("telemetry.row", [
+    scalar("t", "s", "time"),
+    vec3("p_NA_N", "m", "N", "A's centroid position"),
+    vec3("v_NA_N", "m/s", "N", "A's centroid velocity"),
+    quat("q_NA", "A's attitude (scalar first)"),
+    vec3("w_NA_A", "rad/s", "A", "A's body rate"),
+    vec3("p_NB_N", "m", "N", "B's centroid position"),
+    vec3("v_NB_N", "m/s", "N", "B's centroid velocity"),
+    quat("q_NB", "B's attitude (scalar first)"),
+    vec3("w_NB_B", "rad/s", "B", "B's body rate"),
+    vec3("p_AB_G", "m", "G", "relative position of B's centroid from A's (the paper's R21)"),
+    vec3("v_AB_G", "m/s", "G", "its rate as seen in G"),
+    Block("phi", 3, "rad", "", "Cardan y-z-x angles of R_GB (the paper's Phi)", ("alpha", "beta", "gamma")),
+    vec3("w_AB_B", "rad/s", "B", "angular velocity of B relative to A (the paper's w21)"),
+    vec3("p_GP_G", "m", "G", "the platform location of eq. 14 (with Phi, the paper's q)"),
+    vec3("F_B_G", "N", "G", "the mechanism's force on B (the DCU: the measured one)"),
+    vec3("M_B_G", "N m", "G", "its moment about B's centroid"),
+    vec3("F_S_S", "N", "S", "the same wrench at the sensor origin S (what the F/T sensor reads)"),
+    vec3("M_S_S", "N m", "S", "its moment about S"),
+    scalar("E_kin", "J", "kinetic energy of both bodies"),
+    scalar("E_stored", "J", "energy stored in the mechanism's springs"),
+    scalar("E_diss", "J", "energy the mechanism's elements have taken out so far (drives negative)"),
+    scalar("E_total", "J", "E_kin + E_stored + E_diss (constant to the integrator's accuracy)"),
+    vec3("P_N", "N s", "N", "total linear momentum"),
+    vec3("L_N", "N m s", "N", "total angular momentum about N's origin"),
+    Block("E_diss_element", NDISS, "J", "", "energy taken out so far by each element of the mechanism (named per type)"),
+    Block("mechanism", NTEL, "-", "", "the mechanism type's own values (named per type)"),
+])
+C_T = ROW.at("t")
+C_BODIES = ROW.at("p_NA_N")  #: the NBODY inertial-state columns start here (exact layout)
+C_PAB = ROW.at("p_AB_G")
+C_VAB = ROW.at("v_AB_G")
+C_PHI = ROW.at("phi")
+C_WAB = ROW.at("w_AB_B")
+C_PGP = ROW.at("p_GP_G")
+C_FBG = ROW.at("F_B_G")
+C_FSS = ROW.at("F_S_S")
+C_EKIN = ROW.at("E_kin")
+C_ESTORED = ROW.at("E_stored")
+C_EDISS = ROW.at("E_diss")
+C_ETOTAL = ROW.at("E_total")
+C_PN = ROW.at("P_N")
+C_LN = ROW.at("L_N")
+C_DISS = ROW.at("E_diss_element")
+C_TEL = ROW.at("mechanism")
+NCOL = ROW.size
+NBASE = C_DISS
+BASE_COLUMNS: list[str] = ROW.columns()[:NBASE]
+assert C_PAB - C_BODIES == NBODY
 
 
 def column_names(diss_names=(), tel_names=()) -> list[str]:
@@ -68,105 +89,94 @@ def column_names(diss_names=(), tel_names=()) -> list[str]:
     return BASE_COLUMNS + d + m
 
 
-class Workspace:
-    """Scratch arrays of one loop (allocated once, reused every step)."""
-
-    def __init__(self):
-        self.kbuf = np.zeros((NSTAGE_MAX, L.NX))
-        self.xt = np.zeros(L.NX)
-        self.ws = np.zeros(L.NWS_DYN)
-        self.wm = np.zeros((L.NWM, 3, 3))
-        self.mws = np.zeros(NWS)
-        self.xi = np.zeros(L.NBODY)
-        self.out = np.zeros(16)
-        self.ext = np.zeros(6)  #: the sensor's wrench: zero (the ideal loop has none)
-
-    def stepping(self):
-        """The scratch of sdhs.loops.ideal.simulate."""
-        return self.kbuf, self.xt, self.ws, self.wm, self.mws
-
-    def recording(self):
-        """The scratch of sdhs.loops.ideal.record_rows (and row_pump)."""
-        return self.kbuf, self.xt, self.ws, self.wm, self.mws, self.xi, self.out, self.ext
+def _row_telemetry(src, md, aux, mws, out):
+    raise NotImplementedError("compiled code only")
 
 
-@njit(cache=True, _nrt=False)
-def fill_row(model, bp, mtype, mp, md, x, ext, t, kbuf, xt, ws, wm, mws, xi, out, row):
-    """Write the telemetry row (NCOL values) of state x at time t. Returns the stored energy."""
-    stored = deriv_diag(model, bp, mtype, mp, md, x, ext, ws, wm, mws, kbuf[NSTAGE_MAX - 1])
-    record_row(model, bp, mtype, mp, md, x, t, stored, ws, wm, mws, xi, out, row)
-    return stored
+@overload(_row_telemetry, jit_options={"fastmath": False, "_nrt": False})
+def _row_telemetry_impl(src, md, aux, mws, out):
+    if _is_measured(src):  # the DCU has no mechanism of its own
+
+        def zeros(src, md, aux, mws, out):
+            for i in range(NTEL):
+                out[i] = 0.0
+
+        return zeros
+    return lambda src, md, aux, mws, out: mechanism.telemetry(src, md, aux, mws, out)
 
 
-@njit(cache=True, _nrt=False)
-def record_row(model, bp, mtype, mp, md, x, t, stored, ws, wm, mws, xi, out, row):
-    """:func:`fill_row` from an evaluation already made: ws, wm and mws as :func:`deriv_diag` left
-    them for this x and md (relative kinematics, wrench, mechanism diagnostics), ``stored`` the
-    energy it returned."""
+@njit(cache=True, _nrt=False, fastmath=False)
+def record_row(dyn, bp, src, x, md, t, stored, ws, wm, mws, xi, out, row):
+    """Write the telemetry row (NCOL,) of state x of model ``dyn`` (bodies ``bp``) at time t from its evaluation
+    (:func:`sdhs.dynamics.two_body.evaluate` with the same ``src`` and md: its kinematics and
+    wrench in ws/wm, the mechanism's diagnostics in mws, ``stored`` the energy it returned).
+    ``xi`` (NBODY,) and ``out`` (16,) are scratch."""
     row[C_T] = t
-    # wrench on B (in G, about B's centroid) is in ws[W_F:W_F+6] after deriv
+    # wrench on B (in G, about B's centroid)
     for i in range(6):
         row[C_FBG + i] = ws[W_F + i]
     R_GB = wm[M_RGB]
-    body_to_sensor_wrench(bp, ws, out)
+    wrench_to_sensor(bp, ws, W_RGB, ws[W_F], ws[W_F + 1], ws[W_F + 2], ws[W_F + 3], ws[W_F + 4], ws[W_F + 5], out, 0)
     for i in range(6):
         row[C_FSS + i] = out[i]
-    inertial_states_from_kinematics(model, x, ws, wm, xi)
-    for i in range(L.NBODY):
-        row[1 + i] = xi[i]
+    inertial_states_from_kinematics(dyn, x, ws, wm, xi)
+    for i in range(NBODY):
+        row[C_BODIES + i] = xi[i]
     for i in range(3):
         row[C_PAB + i] = ws[W_PAB + i]
         row[C_VAB + i] = ws[W_VGB + i]
         # w_AB_B = R_BG w_GB_G
         row[C_WAB + i] = R_GB[0, i] * ws[W_WGB] + R_GB[1, i] * ws[W_WGB + 1] + R_GB[2, i] * ws[W_WGB + 2]
-    if model == L.PAPER:
+    if dyn.code == PAPER_CODE:
         for i in range(3):
-            row[C_PHI + i] = x[L.XP_PHI + i]
+            row[C_PHI + i] = x[XP_PHI + i]
     else:
         R_to_cardan_yzx(R_GB, out)
         for i in range(3):
             row[C_PHI + i] = out[i]
-    plate_location(bp, ws, wm, out)
+    plate_location(bp, ws, out)
     for i in range(3):
         row[C_PGP + i] = out[i]
     ekin = kinetic_energy(bp, xi)
     ediss = 0.0
     for i in range(NDISS):
-        row[C_DISS + i] = x[L.AUX + NXM + i]
-        ediss += x[L.AUX + NXM + i]
+        row[C_DISS + i] = x[AUX + NXM + i]
+        ediss += x[AUX + NXM + i]
     row[C_EKIN] = ekin
-    row[C_EKIN + 1] = stored
-    row[C_EKIN + 2] = ediss
-    row[C_EKIN + 3] = ekin + stored + ediss
-    momentum(bp, xi, ws, out)
+    row[C_ESTORED] = stored
+    row[C_EDISS] = ediss
+    row[C_ETOTAL] = ekin + stored + ediss
+    momentum(bp, xi, out)
     for i in range(6):
         row[C_PN + i] = out[i]
-    # the mechanism's own values, from the diagnostics the evaluation left in mws
-    if mtype >= 0:
-        mech_telemetry_diag(
-            mtype,
-            mp,
-            md,
-            x[L.AUX : L.AUX + NAUX],
-            ws[W_PGB : W_PGB + 3],
-            R_GB,
-            ws[W_VGB : W_VGB + 3],
-            ws[W_WGB : W_WGB + 3],
-            mws,
-            row[C_TEL : C_TEL + NTEL],
-        )
-    else:
-        for i in range(NTEL):
-            row[C_TEL + i] = 0.0
+    _row_telemetry(src, md, x[AUX : AUX + NAUX], mws, row[C_TEL : C_TEL + NTEL])
 
 
-@njit(cache=True, _nrt=False)
-def location_q(model, bp, x, ws, wm, out_q):
-    """The DCU's platform location q = (p_GP_G, Phi) of state x (the paper's eq. 14), into out_q (6)."""
-    relative_kinematics(model, bp, x, ws, wm)
-    plate_location(bp, ws, wm, out_q[0:3])
-    if model == L.PAPER:
+@njit(cache=True, _nrt=False, fastmath=False)
+def location_q(dyn, bp, ws, wm, x, out_q):
+    """The DCU's platform location q = (p_GP_G (m), Phi (rad)) (6,) of state x of model ``dyn``,
+    the paper's eq. 14, from its kinematics in ws/wm (:func:`sdhs.dynamics.two_body.put_kinematics`)."""
+    plate_location(bp, ws, out_q[0:3])
+    if dyn.code == PAPER_CODE:
         for i in range(3):
-            out_q[3 + i] = x[L.XP_PHI + i]
+            out_q[3 + i] = x[XP_PHI + i]
     else:
         R_to_cardan_yzx(wm[M_RGB], out_q[3:6])
+
+
+
+@njit(cache=True, _nrt=False, fastmath=False)
+def plate_twist(bp, ws, out_tw):
+    """The plate's twist (v_P_G, w_GP_G) (6,) from the relative kinematics in ws (P rides on B)."""
+    g = W_RGB
+    p = bodies.P_BP_B
+    rx = ws[g + 0] * bp[p] + ws[g + 1] * bp[p + 1] + ws[g + 2] * bp[p + 2]
+    ry = ws[g + 3] * bp[p] + ws[g + 4] * bp[p + 1] + ws[g + 5] * bp[p + 2]
+    rz = ws[g + 6] * bp[p] + ws[g + 7] * bp[p + 1] + ws[g + 8] * bp[p + 2]
+    wx, wy, wz = ws[W_WGB], ws[W_WGB + 1], ws[W_WGB + 2]
+    out_tw[0] = ws[W_VGB] + wy * rz - wz * ry
+    out_tw[1] = ws[W_VGB + 1] + wz * rx - wx * rz
+    out_tw[2] = ws[W_VGB + 2] + wx * ry - wy * rx
+    out_tw[3] = wx
+    out_tw[4] = wy
+    out_tw[5] = wz

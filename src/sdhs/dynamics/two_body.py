@@ -1,12 +1,12 @@
 """The docking dynamics: exact two-body Newton-Euler model and the paper's reduced model.
 
 Both models integrate the motion of the active body A and the passive body B under the
-equal-and-opposite wrench of the (massless) mechanism between them. They share one
-interface (:func:`deriv`), so every loop, integrator and output works with either.
-
-The wrench comes either from the mechanism model (``mtype >= 0``, evaluated on the
-relative pose) or, in the DCU, from the force/torque sensor (``mtype = EXTERNAL``): the
-wrench on B measured at the sensor origin S, in S, held in ``ext[0:6] = (F_S_S, M_S_S)``.
+equal-and-opposite wrench of the (massless) mechanism between them. One right-hand side serves
+every loop: the relative kinematics of the state (:func:`kinematics`), the wrench on B from its
+*source*, and the model's equations of motion (:func:`rates`). The source is the Model's
+mechanism (``Model.mech``, its type chosen at compile time, sdhs.mechanism.dispatch) or, in the
+DCU, the force/torque sensor's sample (:class:`Measured`: the wrench on B measured at the sensor
+origin S, in S, held over the step).
 
 Exact model (``EXACT``), per body X with mass m, inertia J about the centroid in X:
     dp_NX_N = v_NX_N,  m dv_NX_N = F_X_N,  dq_NX = 1/2 q_NX (x) (0, w_NX_X),
@@ -21,55 +21,105 @@ Paper model (``PAPER``, eq. 9-13 of the seed, the static frame G treated as iner
     dPhi/dt = U(Phi) w21                                                  (eq. 13)
 A's inertial translation and attitude are integrated as well (for output only).
 
-All kernels are numba-compiled and allocation-free; see :mod:`sdhs.dynamics.layout` for
-the array layouts.
+The kinematics are computed on scalars (3x3 matrices as row-major 9-tuples, vectors as
+3-tuples), which the compiler keeps in registers; :func:`put_kinematics` writes them into the
+scratch ``ws`` (layout :data:`SCRATCH`) where outputs need them. Two entry points take the right-hand side,
+:func:`rhs` (an integrator's stage: dx and the stored energy) and :func:`evaluate` (an accepted
+state: also its kinematics, wrench and the mechanism's diagnostics, for its events and its
+telemetry row). Each is compiled in two flavours, the same source with two sets of
+floating-point flags, chosen by the source: with a mechanism (the full-digital loop, where the
+step is the user's wait) with :data:`sdhs.math.fp.FAST` (fused multiply-add, reassociation);
+with the sensor's sample (the DCU of the HIL loops) in plain IEEE order, so that the realtime
+units compute the same bits on every machine. All kernels are allocation-free.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
+import numpy as np
 from numba import njit
+from numba.core import types as nbtypes
+from numba.extending import overload
 
-from sdhs.dynamics import layout as L
+from sdhs.dynamics import bodies
+from sdhs.dynamics.state import (
+    AUX,
+    EXACT_CODE,
+    NBODY,
+    XA_P,
+    XA_Q,
+    XA_V,
+    XA_W,
+    XB_P,
+    XB_Q,
+    XB_V,
+    XB_W,
+    XP_PA,
+    XP_PHI,
+    XP_QA,
+    XP_R,
+    XP_UNUSED,
+    XP_V,
+    XP_VA,
+    XP_W1,
+    XP_W2,
+    is_exact_type,
+)
+from sdhs.layout import Layout, mat3, vec3
 from sdhs.math.fp import FAST
 from sdhs.math.rotations import R_to_quat, quat_normalize
-from sdhs.mechanism.kernel import (
-    MECH_PROBE_CONE,
-    NAUX,
-    mech_diagnostics,
-    mech_eval,
-    probe_cone_stage_terms,
-    probe_cone_wrench_terms,
-)
+from sdhs.mechanism import dispatch as mechanism
+from sdhs.mechanism.slots import NAUX
 
-EXTERNAL = -1  #: mtype for "wrench measured by the sensor, in ext"
-
-# ws slots (scratch). The kernels index flat slots (no array views): views cost more than the
-# arithmetic at this size (measured: 147 ns vs 28 ns for the relative kinematics).
-W_PGB = 0  # p_GB_G
-W_VGB = 3  # v_GB_G (d/dt in G)
-W_WGB = 6  # w_GB_G
-W_PAB = 9  # p_AB_G
-W_WA = 12  # w_NA_A
-W_WB = 15  # w_NB_B
-W_F = 18  # F_B_G
-W_M = 21  # M_B_G (about B's centroid)
-W_T0 = 24  # temporaries 24..29
-W_RNA = 30  # R_NA (row-major 9)
-W_RNB = 39  # R_NB
-W_RNG = 48  # R_NG
-W_RGB = 57  # R_GB
-W_T1 = 66  # temporaries 66..79
-
-# wm matrices: wm[M_RGB] holds R_GB as a 3x3 array for the mechanism interface
+#: Scratch ``ws`` of the dynamics: an evaluated state's kinematics and wrench, as outputs read them.
+SCRATCH = Layout("dynamics.ws", [
+    vec3("p_GB_G", "m", "G", "B's centroid from G's origin"),
+    vec3("v_GB_G", "m/s", "G", "its rate seen in G"),
+    vec3("w_GB_G", "rad/s", "G", "B's angular velocity relative to G (= relative to A)"),
+    vec3("p_AB_G", "m", "G", "B's centroid from A's (R21)"),
+    vec3("w_NA_A", "rad/s", "A", "A's body rate"),
+    vec3("w_NB_B", "rad/s", "B", "B's body rate"),
+    vec3("F_B_G", "N", "G", "the wrench's force on B"),
+    vec3("M_B_G", "N m", "G", "its moment about B's centroid"),
+    vec3("R_GN_v_AB_N", "m/s", "G", "temporaries of the exact kinematics"),
+    vec3("tmp0", "-", "", "free"),
+    mat3("R_NA", "N", "A's attitude"),
+    mat3("R_NB", "N", "B's attitude"),
+    mat3("R_NG", "N", "G's attitude"),
+    mat3("R_GB", "G", "B relative to G"),
+    vec3("w_NA_G", "rad/s", "G", "A's rate in G"),
+    vec3("tmp1", "-", "", "free for the units' kernels"),
+], size=80)
+W_PGB = SCRATCH.at("p_GB_G")
+W_VGB = SCRATCH.at("v_GB_G")
+W_WGB = SCRATCH.at("w_GB_G")
+W_PAB = SCRATCH.at("p_AB_G")
+W_WA = SCRATCH.at("w_NA_A")
+W_WB = SCRATCH.at("w_NB_B")
+W_F = SCRATCH.at("F_B_G")
+W_M = SCRATCH.at("M_B_G")
+W_T0 = SCRATCH.at("R_GN_v_AB_N")
+W_RNA = SCRATCH.at("R_NA")
+W_RNB = SCRATCH.at("R_NB")
+W_RNG = SCRATCH.at("R_NG")
+W_RGB = SCRATCH.at("R_GB")
+W_T1 = SCRATCH.at("w_NA_G")
+W_FREE = SCRATCH.at("tmp1")
+NWS_DYN = SCRATCH.size
+NWM = 2  #: matrices in wm (2, 3, 3): wm[M_RGB] = R_GB for the 3x3 interfaces, wm[1] free
 M_RGB = 0
 
 
-# Helpers of the scalar path (deriv_diag, deriv_events, deriv_stage below). They are inlined:
-# numba's calls between compiled functions are not inlined by LLVM, and tuples returned from a
-# call go through memory. Every inlined copy costs compile time, so they are few and inlined in
-# few places.
+class Measured(NamedTuple):
+    """The DCU's wrench source: ``w`` (6,) = (F_S_S, M_S_S), the wrench the mechanism exerts on B
+    measured at the sensor origin S, in S (N, N m), held over the step."""
+
+    w: np.ndarray
+
+
+# ---- kinematics on scalars ----------------------------------------------------------------
 
 
 @njit(cache=True, inline="always")
@@ -85,85 +135,122 @@ def _q2r_terms(x, o):
 
 
 @njit(cache=True, inline="always")
-def _q2r(x, o, ws, r):
-    """ws[r:r+9] = R(x[o:o+4]) row-major, normalised on the fly."""
-    w, a, b, c = x[o], x[o + 1], x[o + 2], x[o + 3]
-    s = 2.0 / (w * w + a * a + b * b + c * c)
-    ws[r + 0] = 1.0 - s * (b * b + c * c)
-    ws[r + 1] = s * (a * b - w * c)
-    ws[r + 2] = s * (a * c + w * b)
-    ws[r + 3] = s * (a * b + w * c)
-    ws[r + 4] = 1.0 - s * (a * a + c * c)
-    ws[r + 5] = s * (b * c - w * a)
-    ws[r + 6] = s * (a * c - w * b)
-    ws[r + 7] = s * (b * c + w * a)
-    ws[r + 8] = 1.0 - s * (a * a + b * b)
+def _cardan_terms(x, o):
+    """Ry(beta) Rz(gamma) Rx(alpha) as a row-major 9-tuple, (alpha, beta, gamma) = x[o:o+3]."""
+    ca, sa = math.cos(x[o]), math.sin(x[o])
+    cb, sb = math.cos(x[o + 1]), math.sin(x[o + 1])
+    cg, sg = math.cos(x[o + 2]), math.sin(x[o + 2])
+    return (
+        cb * cg, -cb * sg * ca + sb * sa, cb * sg * sa + sb * ca,
+        sg, cg * ca, -cg * sa,
+        -sb * cg, sb * sg * ca + cb * sa, -sb * sg * sa + cb * ca,
+    )  # fmt: skip
 
 
 @njit(cache=True, inline="always")
-def _exact_kinematics(bp, x):
-    """The exact model's relative kinematics from the state x as tuples: (R_NA, R_NB, R_NG, R_GB,
-    p_AB_G, R_GN v_AB_N, w_NA_G, v_GB_G, w_GB_G, p_GB_G), :func:`relative_kinematics`'s numbers
-    (the same arithmetic in the same order), on scalars."""
-    A = _q2r_terms(x, L.XA_Q)
-    B = _q2r_terms(x, L.XB_Q)
-    ra = L.R_AG
-    G = (bp[ra], bp[ra + 1], bp[ra + 2], bp[ra + 3], bp[ra + 4], bp[ra + 5], bp[ra + 6], bp[ra + 7], bp[ra + 8])
-    g_is_a = bp[L.G_IS_A] > 0.0
-    # R_NG = R_NA R_AG (with R_AG = I the product is R_NA, to the bit: a 1 + b 0 + c 0 = a)
-    if g_is_a:
-        N = A
-    else:
-        N = (
-            A[0] * G[0] + A[1] * G[3] + A[2] * G[6], A[0] * G[1] + A[1] * G[4] + A[2] * G[7], A[0] * G[2] + A[1] * G[5] + A[2] * G[8],
-            A[3] * G[0] + A[4] * G[3] + A[5] * G[6], A[3] * G[1] + A[4] * G[4] + A[5] * G[7], A[3] * G[2] + A[4] * G[5] + A[5] * G[8],
-            A[6] * G[0] + A[7] * G[3] + A[8] * G[6], A[6] * G[1] + A[7] * G[4] + A[8] * G[7], A[6] * G[2] + A[7] * G[5] + A[8] * G[8],
-        )  # fmt: skip
-    # R_GB = R_NG^T R_NB
-    R = (
-        N[0] * B[0] + N[3] * B[3] + N[6] * B[6], N[0] * B[1] + N[3] * B[4] + N[6] * B[7], N[0] * B[2] + N[3] * B[5] + N[6] * B[8],
-        N[1] * B[0] + N[4] * B[3] + N[7] * B[6], N[1] * B[1] + N[4] * B[4] + N[7] * B[7], N[1] * B[2] + N[4] * B[5] + N[7] * B[8],
-        N[2] * B[0] + N[5] * B[3] + N[8] * B[6], N[2] * B[1] + N[5] * B[4] + N[8] * B[7], N[2] * B[2] + N[5] * B[5] + N[8] * B[8],
+def _mul(A, G):
+    """A G of row-major 9-tuples."""
+    return (
+        A[0] * G[0] + A[1] * G[3] + A[2] * G[6], A[0] * G[1] + A[1] * G[4] + A[2] * G[7], A[0] * G[2] + A[1] * G[5] + A[2] * G[8],
+        A[3] * G[0] + A[4] * G[3] + A[5] * G[6], A[3] * G[1] + A[4] * G[4] + A[5] * G[7], A[3] * G[2] + A[4] * G[5] + A[5] * G[8],
+        A[6] * G[0] + A[7] * G[3] + A[8] * G[6], A[6] * G[1] + A[7] * G[4] + A[8] * G[7], A[6] * G[2] + A[7] * G[5] + A[8] * G[8],
     )  # fmt: skip
-    dpx, dpy, dpz = x[L.XB_P] - x[L.XA_P], x[L.XB_P + 1] - x[L.XA_P + 1], x[L.XB_P + 2] - x[L.XA_P + 2]
-    dvx, dvy, dvz = x[L.XB_V] - x[L.XA_V], x[L.XB_V + 1] - x[L.XA_V + 1], x[L.XB_V + 2] - x[L.XA_V + 2]
-    # p_AB_G = R_GN p_AB_N; T0 = R_GN v_AB_N
-    P = (N[0] * dpx + N[3] * dpy + N[6] * dpz, N[1] * dpx + N[4] * dpy + N[7] * dpz, N[2] * dpx + N[5] * dpy + N[8] * dpz)
-    T0 = (N[0] * dvx + N[3] * dvy + N[6] * dvz, N[1] * dvx + N[4] * dvy + N[7] * dvz, N[2] * dvx + N[5] * dvy + N[8] * dvz)
-    # w_NA_G = R_GA w_NA_A (G is fixed to A)
-    wa0, wa1, wa2 = x[L.XA_W], x[L.XA_W + 1], x[L.XA_W + 2]
+
+
+@njit(cache=True, inline="always")
+def _R_AG(bp):
+    ra = bodies.R_AG
+    return (bp[ra], bp[ra + 1], bp[ra + 2], bp[ra + 3], bp[ra + 4], bp[ra + 5], bp[ra + 6], bp[ra + 7], bp[ra + 8])
+
+
+@njit(cache=True, inline="always")
+def _relative_rates(bp, G, g_is_a, R, wa0, wa1, wa2, wb0, wb1, wb2):
+    """(w_NA_G, w_GB_G): w_NA_G = R_GA w_NA_A (G is fixed to A); w_GB_G = R_GB w_NB_B - w_NA_G (the
+    paper's eq. 12, expressed in G)."""
     if g_is_a:
         wx, wy, wz = wa0, wa1, wa2
     else:
         wx = G[0] * wa0 + G[3] * wa1 + G[6] * wa2
         wy = G[1] * wa0 + G[4] * wa1 + G[7] * wa2
         wz = G[2] * wa0 + G[5] * wa1 + G[8] * wa2
-    # rate of p_AB_G seen in G: R_GN v_AB_N - w_NA_G x p_AB_G
-    V = (T0[0] - (wy * P[2] - wz * P[1]), T0[1] - (wz * P[0] - wx * P[2]), T0[2] - (wx * P[1] - wy * P[0]))
-    # w_GB_G = R_GB w_NB_B - w_NA_G (the paper's eq. 12, expressed in G)
-    wb0, wb1, wb2 = x[L.XB_W], x[L.XB_W + 1], x[L.XB_W + 2]
     W = (
         R[0] * wb0 + R[1] * wb1 + R[2] * wb2 - wx,
         R[3] * wb0 + R[4] * wb1 + R[5] * wb2 - wy,
         R[6] * wb0 + R[7] * wb1 + R[8] * wb2 - wz,
     )
-    pg = L.P_AG_G
-    Q = (P[0] - bp[pg], P[1] - bp[pg + 1], P[2] - bp[pg + 2])
-    return A, B, N, R, P, T0, (wx, wy, wz), V, W, Q
+    return (wx, wy, wz), W
 
 
 @njit(cache=True, inline="always")
-def _put_exact_kinematics(x, kin, ws, wm):
-    """Write an :func:`_exact_kinematics` result into ws and wm where :func:`relative_kinematics` does."""
+def _exact_kinematics(bp, x):
+    """The exact model's relative kinematics (see :func:`kinematics`)."""
+    A = _q2r_terms(x, XA_Q)
+    B = _q2r_terms(x, XB_Q)
+    G = _R_AG(bp)
+    g_is_a = bp[bodies.G_IS_A] > 0.0
+    # R_NG = R_NA R_AG (with R_AG = I the product is R_NA, to the bit: a 1 + b 0 + c 0 = a)
+    N = A if g_is_a else _mul(A, G)
+    # R_GB = R_NG^T R_NB
+    R = (
+        N[0] * B[0] + N[3] * B[3] + N[6] * B[6], N[0] * B[1] + N[3] * B[4] + N[6] * B[7], N[0] * B[2] + N[3] * B[5] + N[6] * B[8],
+        N[1] * B[0] + N[4] * B[3] + N[7] * B[6], N[1] * B[1] + N[4] * B[4] + N[7] * B[7], N[1] * B[2] + N[4] * B[5] + N[7] * B[8],
+        N[2] * B[0] + N[5] * B[3] + N[8] * B[6], N[2] * B[1] + N[5] * B[4] + N[8] * B[7], N[2] * B[2] + N[5] * B[5] + N[8] * B[8],
+    )  # fmt: skip
+    dpx, dpy, dpz = x[XB_P] - x[XA_P], x[XB_P + 1] - x[XA_P + 1], x[XB_P + 2] - x[XA_P + 2]
+    dvx, dvy, dvz = x[XB_V] - x[XA_V], x[XB_V + 1] - x[XA_V + 1], x[XB_V + 2] - x[XA_V + 2]
+    # p_AB_G = R_GN p_AB_N; T0 = R_GN v_AB_N
+    P = (N[0] * dpx + N[3] * dpy + N[6] * dpz, N[1] * dpx + N[4] * dpy + N[7] * dpz, N[2] * dpx + N[5] * dpy + N[8] * dpz)
+    T0 = (N[0] * dvx + N[3] * dvy + N[6] * dvz, N[1] * dvx + N[4] * dvy + N[7] * dvz, N[2] * dvx + N[5] * dvy + N[8] * dvz)
+    WNA, W = _relative_rates(bp, G, g_is_a, R, x[XA_W], x[XA_W + 1], x[XA_W + 2], x[XB_W], x[XB_W + 1], x[XB_W + 2])
+    wx, wy, wz = WNA
+    # rate of p_AB_G seen in G: R_GN v_AB_N - w_NA_G x p_AB_G
+    V = (T0[0] - (wy * P[2] - wz * P[1]), T0[1] - (wz * P[0] - wx * P[2]), T0[2] - (wx * P[1] - wy * P[0]))
+    pg = bodies.P_AG_G
+    Q = (P[0] - bp[pg], P[1] - bp[pg + 1], P[2] - bp[pg + 2])
+    return A, B, N, R, P, T0, WNA, V, W, Q
+
+
+@njit(cache=True, inline="always")
+def _paper_kinematics(bp, x):
+    """The paper model's relative kinematics (see :func:`kinematics`): R_GB from Phi, R_NB = R_NG
+    R_GB (G treated as inertial), the relative position and its rate integrated directly."""
+    A = _q2r_terms(x, XP_QA)
+    G = _R_AG(bp)
+    g_is_a = bp[bodies.G_IS_A] > 0.0
+    N = A if g_is_a else _mul(A, G)
+    R = _cardan_terms(x, XP_PHI)
+    B = _mul(N, R)
+    P = (x[XP_R], x[XP_R + 1], x[XP_R + 2])
+    V = (x[XP_V], x[XP_V + 1], x[XP_V + 2])
+    WNA, W = _relative_rates(bp, G, g_is_a, R, x[XP_W1], x[XP_W1 + 1], x[XP_W1 + 2], x[XP_W2], x[XP_W2 + 1], x[XP_W2 + 2])
+    pg = bodies.P_AG_G
+    Q = (P[0] - bp[pg], P[1] - bp[pg + 1], P[2] - bp[pg + 2])
+    return A, B, N, R, P, (0.0, 0.0, 0.0), WNA, V, W, Q
+
+
+@njit(cache=True, inline="always")
+def kinematics(dyn, bp, x):
+    """The relative kinematics of state x as tuples: (R_NA, R_NB, R_NG, R_GB (9 each, row-major),
+    p_AB_G, R_GN v_AB_N (exact model; zeros for the paper's), w_NA_G, v_GB_G (the rate of p_GB_G
+    seen in G), w_GB_G, p_GB_G (3 each))."""
+    if dyn.code == EXACT_CODE:
+        return _exact_kinematics(bp, x)
+    return _paper_kinematics(bp, x)
+
+
+@njit(cache=True, inline="always")
+def put_kinematics(dyn, x, kin, ws, wm):
+    """Write a :func:`kinematics` result into ws (:data:`SCRATCH`) and R_GB into wm[M_RGB]."""
     A, B, N, R, P, T0, T1, V, W, Q = kin
+    wa, wb = (XA_W, XB_W) if dyn.code == EXACT_CODE else (XP_W1, XP_W2)
     for i in range(9):
         ws[W_RNA + i] = A[i]
         ws[W_RNB + i] = B[i]
         ws[W_RNG + i] = N[i]
         ws[W_RGB + i] = R[i]
     for i in range(3):
-        ws[W_WA + i] = x[L.XA_W + i]
-        ws[W_WB + i] = x[L.XB_W + i]
+        ws[W_WA + i] = x[wa + i]
+        ws[W_WB + i] = x[wb + i]
         ws[W_PAB + i] = P[i]
         ws[W_T0 + i] = T0[i]
         ws[W_T1 + i] = T1[i]
@@ -176,120 +263,33 @@ def _put_exact_kinematics(x, kin, ws, wm):
             R_GB[i, j] = R[3 * i + j]
 
 
-@njit(cache=True, inline="always")
-def _cardan2r(x, o, ws, r):
-    """ws[r:r+9] = Ry(beta) Rz(gamma) Rx(alpha) with (alpha, beta, gamma) = x[o:o+3]."""
-    ca, sa = math.cos(x[o]), math.sin(x[o])
-    cb, sb = math.cos(x[o + 1]), math.sin(x[o + 1])
-    cg, sg = math.cos(x[o + 2]), math.sin(x[o + 2])
-    ws[r + 0] = cb * cg
-    ws[r + 1] = -cb * sg * ca + sb * sa
-    ws[r + 2] = cb * sg * sa + sb * ca
-    ws[r + 3] = sg
-    ws[r + 4] = cg * ca
-    ws[r + 5] = -cg * sa
-    ws[r + 6] = -sb * cg
-    ws[r + 7] = sb * sg * ca + cb * sa
-    ws[r + 8] = -sb * sg * sa + cb * ca
+@njit(cache=True, _nrt=False, fastmath=False)
+def relative_kinematics(dyn, bp, x, ws, wm):
+    """The relative kinematics of state x into ws (:data:`SCRATCH`) and wm[M_RGB] (no wrench)."""
+    put_kinematics(dyn, x, kinematics(dyn, bp, x), ws, wm)
+
+
+# ---- the wrench on B from its source ------------------------------------------------------
 
 
 @njit(cache=True, inline="always")
-def _qdot(x, o, w0, w1, w2, dx):
-    """dx[o:o+4] = 1/2 q (x) (0, w) for q = x[o:o+4], w in the rotated frame."""
-    qw, qx, qy, qz = x[o], x[o + 1], x[o + 2], x[o + 3]
-    dx[o + 0] = 0.5 * (-qx * w0 - qy * w1 - qz * w2)
-    dx[o + 1] = 0.5 * (qw * w0 + qy * w2 - qz * w1)
-    dx[o + 2] = 0.5 * (qw * w1 - qx * w2 + qz * w0)
-    dx[o + 3] = 0.5 * (qw * w2 + qx * w1 - qy * w0)
-
-
-@njit(cache=True, inline="always")
-def relative_kinematics(model, bp, x, ws, wm):
-    """Fill ws[W_PGB .. W_WB+3], the rotations ws[W_RNA], ws[W_RNB], ws[W_RNG], ws[W_RGB]
-    and wm[M_RGB] (= R_GB as 3x3) from the state x."""
-    ra = L.R_AG
-    if model == L.EXACT:
-        _q2r(x, L.XA_Q, ws, W_RNA)
-        _q2r(x, L.XB_Q, ws, W_RNB)
-        # R_NG = R_NA R_AG
-        for i in range(3):
-            a0, a1, a2 = ws[W_RNA + 3 * i], ws[W_RNA + 3 * i + 1], ws[W_RNA + 3 * i + 2]
-            for j in range(3):
-                ws[W_RNG + 3 * i + j] = a0 * bp[ra + j] + a1 * bp[ra + 3 + j] + a2 * bp[ra + 6 + j]
-        # R_GB = R_NG^T R_NB
-        for i in range(3):
-            for j in range(3):
-                ws[W_RGB + 3 * i + j] = (
-                    ws[W_RNG + i] * ws[W_RNB + j]
-                    + ws[W_RNG + 3 + i] * ws[W_RNB + 3 + j]
-                    + ws[W_RNG + 6 + i] * ws[W_RNB + 6 + j]
-                )
-        dpx, dpy, dpz = x[L.XB_P] - x[L.XA_P], x[L.XB_P + 1] - x[L.XA_P + 1], x[L.XB_P + 2] - x[L.XA_P + 2]
-        dvx, dvy, dvz = x[L.XB_V] - x[L.XA_V], x[L.XB_V + 1] - x[L.XA_V + 1], x[L.XB_V + 2] - x[L.XA_V + 2]
-        for i in range(3):
-            ws[W_WA + i] = x[L.XA_W + i]
-            ws[W_WB + i] = x[L.XB_W + i]
-            # p_AB_G = R_GN p_AB_N; T0 = R_GN v_AB_N
-            ws[W_PAB + i] = ws[W_RNG + i] * dpx + ws[W_RNG + 3 + i] * dpy + ws[W_RNG + 6 + i] * dpz
-            ws[W_T0 + i] = ws[W_RNG + i] * dvx + ws[W_RNG + 3 + i] * dvy + ws[W_RNG + 6 + i] * dvz
-    else:
-        _q2r(x, L.XP_QA, ws, W_RNA)
-        for i in range(3):
-            a0, a1, a2 = ws[W_RNA + 3 * i], ws[W_RNA + 3 * i + 1], ws[W_RNA + 3 * i + 2]
-            for j in range(3):
-                ws[W_RNG + 3 * i + j] = a0 * bp[ra + j] + a1 * bp[ra + 3 + j] + a2 * bp[ra + 6 + j]
-        _cardan2r(x, L.XP_PHI, ws, W_RGB)
-        # R_NB = R_NG R_GB
-        for i in range(3):
-            a0, a1, a2 = ws[W_RNG + 3 * i], ws[W_RNG + 3 * i + 1], ws[W_RNG + 3 * i + 2]
-            for j in range(3):
-                ws[W_RNB + 3 * i + j] = a0 * ws[W_RGB + j] + a1 * ws[W_RGB + 3 + j] + a2 * ws[W_RGB + 6 + j]
-        for i in range(3):
-            ws[W_PAB + i] = x[L.XP_R + i]
-            ws[W_VGB + i] = x[L.XP_V + i]
-            ws[W_WA + i] = x[L.XP_W1 + i]
-            ws[W_WB + i] = x[L.XP_W2 + i]
-    # w_NA_G = R_GA w_NA_A (G is fixed to A)
-    for i in range(3):
-        ws[W_T1 + i] = bp[ra + i] * ws[W_WA] + bp[ra + 3 + i] * ws[W_WA + 1] + bp[ra + 6 + i] * ws[W_WA + 2]
-    if model == L.EXACT:
-        # rate of p_AB_G seen in G: R_GN v_AB_N - w_NA_G x p_AB_G
-        wx, wy, wz = ws[W_T1], ws[W_T1 + 1], ws[W_T1 + 2]
-        px, py, pz = ws[W_PAB], ws[W_PAB + 1], ws[W_PAB + 2]
-        ws[W_VGB + 0] = ws[W_T0] - (wy * pz - wz * py)
-        ws[W_VGB + 1] = ws[W_T0 + 1] - (wz * px - wx * pz)
-        ws[W_VGB + 2] = ws[W_T0 + 2] - (wx * py - wy * px)
-    R_GB = wm[M_RGB]
-    for i in range(3):
-        # w_GB_G = R_GB w_NB_B - w_NA_G (the paper's eq. 12, expressed in G)
-        ws[W_WGB + i] = (
-            ws[W_RGB + 3 * i] * ws[W_WB] + ws[W_RGB + 3 * i + 1] * ws[W_WB + 1] + ws[W_RGB + 3 * i + 2] * ws[W_WB + 2]
-            - ws[W_T1 + i]
-        )
-        ws[W_PGB + i] = ws[W_PAB + i] - bp[L.P_AG_G + i]
-        for j in range(3):
-            R_GB[i, j] = ws[W_RGB + 3 * i + j]
-
-
-@njit(cache=True, inline="always")
-def sensor_to_body_wrench(bp, ws, ext):
-    """ws[W_F], ws[W_M] = wrench on B (in G, moment about B's centroid) from (F_S_S, M_S_S) in ext."""
-    rs = L.R_BS
+def sensor_to_body(bp, R, w_S):
+    """(F_B_G, M_B_G about B's centroid) of the wrench (F_S_S, M_S_S) = w_S; R = R_GB (9-tuple)."""
+    rs = bodies.R_BS
     # F_B = R_BS F_S ; M_Bo_B = R_BS M_S + p_BS_B x F_B
-    fb0 = bp[rs + 0] * ext[0] + bp[rs + 1] * ext[1] + bp[rs + 2] * ext[2]
-    fb1 = bp[rs + 3] * ext[0] + bp[rs + 4] * ext[1] + bp[rs + 5] * ext[2]
-    fb2 = bp[rs + 6] * ext[0] + bp[rs + 7] * ext[1] + bp[rs + 8] * ext[2]
-    mb0 = bp[rs + 0] * ext[3] + bp[rs + 1] * ext[4] + bp[rs + 2] * ext[5]
-    mb1 = bp[rs + 3] * ext[3] + bp[rs + 4] * ext[4] + bp[rs + 5] * ext[5]
-    mb2 = bp[rs + 6] * ext[3] + bp[rs + 7] * ext[4] + bp[rs + 8] * ext[5]
-    sx, sy, sz = bp[L.P_BS_B], bp[L.P_BS_B + 1], bp[L.P_BS_B + 2]
+    fb0 = bp[rs + 0] * w_S[0] + bp[rs + 1] * w_S[1] + bp[rs + 2] * w_S[2]
+    fb1 = bp[rs + 3] * w_S[0] + bp[rs + 4] * w_S[1] + bp[rs + 5] * w_S[2]
+    fb2 = bp[rs + 6] * w_S[0] + bp[rs + 7] * w_S[1] + bp[rs + 8] * w_S[2]
+    mb0 = bp[rs + 0] * w_S[3] + bp[rs + 1] * w_S[4] + bp[rs + 2] * w_S[5]
+    mb1 = bp[rs + 3] * w_S[3] + bp[rs + 4] * w_S[4] + bp[rs + 5] * w_S[5]
+    mb2 = bp[rs + 6] * w_S[3] + bp[rs + 7] * w_S[4] + bp[rs + 8] * w_S[5]
+    sx, sy, sz = bp[bodies.P_BS_B], bp[bodies.P_BS_B + 1], bp[bodies.P_BS_B + 2]
     mb0 += sy * fb2 - sz * fb1
     mb1 += sz * fb0 - sx * fb2
     mb2 += sx * fb1 - sy * fb0
-    g = W_RGB
-    for i in range(3):
-        ws[W_F + i] = ws[g + 3 * i] * fb0 + ws[g + 3 * i + 1] * fb1 + ws[g + 3 * i + 2] * fb2
-        ws[W_M + i] = ws[g + 3 * i] * mb0 + ws[g + 3 * i + 1] * mb1 + ws[g + 3 * i + 2] * mb2
+    F = (R[0] * fb0 + R[1] * fb1 + R[2] * fb2, R[3] * fb0 + R[4] * fb1 + R[5] * fb2, R[6] * fb0 + R[7] * fb1 + R[8] * fb2)
+    M = (R[0] * mb0 + R[1] * mb1 + R[2] * mb2, R[3] * mb0 + R[4] * mb1 + R[5] * mb2, R[6] * mb0 + R[7] * mb1 + R[8] * mb2)
+    return F, M
 
 
 @njit(cache=True, inline="always")
@@ -303,20 +303,31 @@ def wrench_to_sensor(bp, R, ro, F0, F1, F2, M0, M1, M2, out, oo):
     mb0 = R[ro + 0] * M0 + R[ro + 3] * M1 + R[ro + 6] * M2
     mb1 = R[ro + 1] * M0 + R[ro + 4] * M1 + R[ro + 7] * M2
     mb2 = R[ro + 2] * M0 + R[ro + 5] * M1 + R[ro + 8] * M2
-    sx, sy, sz = bp[L.P_BS_B], bp[L.P_BS_B + 1], bp[L.P_BS_B + 2]
+    sx, sy, sz = bp[bodies.P_BS_B], bp[bodies.P_BS_B + 1], bp[bodies.P_BS_B + 2]
     mb0 -= sy * fb2 - sz * fb1
     mb1 -= sz * fb0 - sx * fb2
     mb2 -= sx * fb1 - sy * fb0
-    rs = L.R_BS
+    rs = bodies.R_BS
     for i in range(3):
         out[oo + i] = bp[rs + i] * fb0 + bp[rs + 3 + i] * fb1 + bp[rs + 6 + i] * fb2
         out[oo + 3 + i] = bp[rs + i] * mb0 + bp[rs + 3 + i] * mb1 + bp[rs + 6 + i] * mb2
 
 
-@njit(cache=True, _nrt=False)
-def body_to_sensor_wrench(bp, ws, out):
-    """out = (F_S_S, M_S_S): the wrench on B in ws[W_F], ws[W_M] moved to the sensor origin, in S."""
-    wrench_to_sensor(bp, ws, W_RGB, ws[W_F], ws[W_F + 1], ws[W_F + 2], ws[W_M], ws[W_M + 1], ws[W_M + 2], out, 0)
+def _is_measured(src) -> bool:
+    return isinstance(src, nbtypes.BaseNamedTuple) and getattr(src, "instance_class", None) is Measured
+
+
+# ---- equations of motion ------------------------------------------------------------------
+
+
+@njit(cache=True, inline="always")
+def _qdot(x, o, w0, w1, w2, dx):
+    """dx[o:o+4] = 1/2 q (x) (0, w) for q = x[o:o+4], w in the rotated frame."""
+    qw, qx, qy, qz = x[o], x[o + 1], x[o + 2], x[o + 3]
+    dx[o + 0] = 0.5 * (-qx * w0 - qy * w1 - qz * w2)
+    dx[o + 1] = 0.5 * (qw * w0 + qy * w2 - qz * w1)
+    dx[o + 2] = 0.5 * (qw * w1 - qx * w2 + qz * w0)
+    dx[o + 3] = 0.5 * (qw * w2 + qx * w1 - qy * w0)
 
 
 @njit(cache=True, inline="always")
@@ -334,172 +345,6 @@ def _euler(bp, joff, jioff, x, o, Mx, My, Mz, dx):
     dx[o + 2] = bp[jioff + 6] * r0 + bp[jioff + 7] * r1 + bp[jioff + 8] * r2
 
 
-@njit(cache=True, _nrt=False)
-def deriv(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx):
-    """dx = dx/dt for the state x; returns the mechanism's stored energy (J).
-
-    After the call ws holds the relative kinematics (W_PGB ...) and the wrench on B
-    (ws[W_F], ws[W_M], in G about B's centroid) at this state.
-    """
-    relative_kinematics(model, bp, x, ws, wm)
-    stored = 0.0
-    if mtype == EXTERNAL:
-        sensor_to_body_wrench(bp, ws, ext)
-        for i in range(NAUX):
-            dx[L.AUX + i] = 0.0
-    else:
-        stored = mech_eval(
-            mtype,
-            mp,
-            md,
-            x[L.AUX : L.AUX + NAUX],
-            ws[W_PGB : W_PGB + 3],
-            wm[M_RGB],
-            ws[W_VGB : W_VGB + 3],
-            ws[W_WGB : W_WGB + 3],
-            mws,
-            ws[W_F : W_F + 6],
-            dx[L.AUX : L.AUX + NAUX],
-        )
-    Fx, Fy, Fz = ws[W_F], ws[W_F + 1], ws[W_F + 2]
-    # moment on A about its centroid, in G: M_A = -M_B - p_AB x F_B
-    px, py, pz = ws[W_PAB], ws[W_PAB + 1], ws[W_PAB + 2]
-    mAx = -ws[W_M] - (py * Fz - pz * Fy)
-    mAy = -ws[W_M + 1] - (pz * Fx - px * Fz)
-    mAz = -ws[W_M + 2] - (px * Fy - py * Fx)
-    # to A's frame: M_A_A = R_AG M_A_G
-    ra = L.R_AG
-    MA0 = bp[ra + 0] * mAx + bp[ra + 1] * mAy + bp[ra + 2] * mAz
-    MA1 = bp[ra + 3] * mAx + bp[ra + 4] * mAy + bp[ra + 5] * mAz
-    MA2 = bp[ra + 6] * mAx + bp[ra + 7] * mAy + bp[ra + 8] * mAz
-    # B's moment in B: R_BG M_B_G
-    g = W_RGB
-    MB0 = ws[g + 0] * ws[W_M] + ws[g + 3] * ws[W_M + 1] + ws[g + 6] * ws[W_M + 2]
-    MB1 = ws[g + 1] * ws[W_M] + ws[g + 4] * ws[W_M + 1] + ws[g + 7] * ws[W_M + 2]
-    MB2 = ws[g + 2] * ws[W_M] + ws[g + 5] * ws[W_M + 1] + ws[g + 8] * ws[W_M + 2]
-    # force on B in N: R_NG F_B_G
-    n = W_RNG
-    FN0 = ws[n + 0] * Fx + ws[n + 1] * Fy + ws[n + 2] * Fz
-    FN1 = ws[n + 3] * Fx + ws[n + 4] * Fy + ws[n + 5] * Fz
-    FN2 = ws[n + 6] * Fx + ws[n + 7] * Fy + ws[n + 8] * Fz
-    mA = bp[L.M_A]
-    mB = bp[L.M_B]
-    if model == L.EXACT:
-        for i in range(3):
-            dx[L.XA_P + i] = x[L.XA_V + i]
-            dx[L.XB_P + i] = x[L.XB_V + i]
-        dx[L.XA_V + 0] = -FN0 / mA
-        dx[L.XA_V + 1] = -FN1 / mA
-        dx[L.XA_V + 2] = -FN2 / mA
-        dx[L.XB_V + 0] = FN0 / mB
-        dx[L.XB_V + 1] = FN1 / mB
-        dx[L.XB_V + 2] = FN2 / mB
-        _qdot(x, L.XA_Q, x[L.XA_W], x[L.XA_W + 1], x[L.XA_W + 2], dx)
-        _qdot(x, L.XB_Q, x[L.XB_W], x[L.XB_W + 1], x[L.XB_W + 2], dx)
-        _euler(bp, L.J_A, L.JI_A, x, L.XA_W, MA0, MA1, MA2, dx)
-        _euler(bp, L.J_B, L.JI_B, x, L.XB_W, MB0, MB1, MB2, dx)
-    else:
-        kred = (mA + mB) / (mA * mB)
-        for i in range(3):
-            dx[L.XP_R + i] = x[L.XP_V + i]
-        dx[L.XP_V + 0] = kred * Fx  # eq. 9 (F_1 = -F_B)
-        dx[L.XP_V + 1] = kred * Fy
-        dx[L.XP_V + 2] = kred * Fz
-        _euler(bp, L.J_A, L.JI_A, x, L.XP_W1, MA0, MA1, MA2, dx)  # eq. 10
-        _euler(bp, L.J_B, L.JI_B, x, L.XP_W2, MB0, MB1, MB2, dx)  # eq. 11
-        # eq. 12: w21 in B = R_BG w_GB_G ; eq. 13: Phi' = U w21
-        w0 = ws[g + 0] * ws[W_WGB] + ws[g + 3] * ws[W_WGB + 1] + ws[g + 6] * ws[W_WGB + 2]
-        w1 = ws[g + 1] * ws[W_WGB] + ws[g + 4] * ws[W_WGB + 1] + ws[g + 7] * ws[W_WGB + 2]
-        w2 = ws[g + 2] * ws[W_WGB] + ws[g + 5] * ws[W_WGB + 1] + ws[g + 8] * ws[W_WGB + 2]
-        ca, sa = math.cos(x[L.XP_PHI]), math.sin(x[L.XP_PHI])
-        cg, sg = math.cos(x[L.XP_PHI + 2]), math.sin(x[L.XP_PHI + 2])
-        tmp = ca * w1 - sa * w2
-        dx[L.XP_PHI + 1] = tmp / cg  # beta'
-        dx[L.XP_PHI + 2] = sa * w1 + ca * w2  # gamma'
-        dx[L.XP_PHI + 0] = w0 - sg / cg * tmp  # alpha'
-        for i in range(3):
-            dx[L.XP_PA + i] = x[L.XP_VA + i]
-        dx[L.XP_VA + 0] = -FN0 / mA
-        dx[L.XP_VA + 1] = -FN1 / mA
-        dx[L.XP_VA + 2] = -FN2 / mA
-        _qdot(x, L.XP_QA, x[L.XP_W1], x[L.XP_W1 + 1], x[L.XP_W1 + 2], dx)
-        dx[25] = 0.0
-    return stored
-
-
-# The exact model with the probe/cone (the ideal loop's case) has a second path, on scalars:
-# 3x3 matrices as row-major 9-tuples and vectors as 3-tuples, which the compiler keeps in
-# registers (through ws, each number costs a store and a reload). It does the same arithmetic in
-# the same order as deriv (_exact_kinematics mirrors relative_kinematics, _body_wrenches and
-# _exact_rates the equations of motion), compiled with sdhs.math.fp.FAST (fused multiply-add,
-# reassociation), so the two differ in the last bits only: tests/test_ideal_loop.py checks them
-# against each other to 1e-11 of each component's scale. deriv keeps its own copy: the tuple
-# helpers inlined there as well would cost compile time (numba's inlining is slow) for no gain
-# outside this case.
-
-
-@njit(cache=True, _nrt=False, fastmath=FAST)
-def deriv_diag(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx):
-    """:func:`deriv` (the same dx and stored energy, up to rounding: see above) that also
-    leaves the mechanism's diagnostics in mws (:func:`sdhs.mechanism.kernel.mech_diagnostics`),
-    for the mechanism's update and telemetry of this state (outputs.fill_row, which the ideal
-    loop's rows are made with)."""
-    if model == L.EXACT and mtype == MECH_PROBE_CONE:
-        kin = _exact_kinematics(bp, x)
-        _put_exact_kinematics(x, kin, ws, wm)
-        _A, _B, N, R, P, _T0, _T1, V, W, Q = kin
-        u, F, M = probe_cone_wrench_terms(mp, md, x[L.AUX : L.AUX + NAUX], Q, R, V, W, mws, dx[L.AUX : L.AUX + NAUX])
-        for i in range(3):
-            ws[W_F + i] = F[i]
-            ws[W_M + i] = M[i]
-        MA, MB, FN = _body_wrenches(bp, N, R, P, F, M)
-        _exact_rates(bp, x, MA, MB, FN, dx)
-        return u
-    stored = deriv(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx)
-    if mtype >= 0:
-        mech_diagnostics(
-            mtype, mp, md, x[L.AUX : L.AUX + NAUX], ws[W_PGB : W_PGB + 3], wm[M_RGB], ws[W_VGB : W_VGB + 3],
-            ws[W_WGB : W_WGB + 3], mws,
-        )
-    return stored
-
-
-@njit(cache=True, _nrt=False, fastmath=FAST)
-def deriv_events(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx):
-    """:func:`deriv_diag` as the mechanism's events need it (the ideal loop's evaluation of an
-    accepted state, whose row the row thread makes from an evaluation of its own): the same dx,
-    stored energy and diagnostics in mws, but the exact model with the probe/cone leaves ws and
-    wm undefined (its update reads the diagnostics alone). The other cases are deriv_diag's."""
-    if model == L.EXACT and mtype == MECH_PROBE_CONE:
-        _A, _B, N, R, P, _T0, _T1, V, W, Q = _exact_kinematics(bp, x)
-        u, F, M = probe_cone_wrench_terms(mp, md, x[L.AUX : L.AUX + NAUX], Q, R, V, W, mws, dx[L.AUX : L.AUX + NAUX])
-        MA, MB, FN = _body_wrenches(bp, N, R, P, F, M)
-        _exact_rates(bp, x, MA, MB, FN, dx)
-        return u
-    return deriv_diag(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx)
-
-
-@njit(cache=True, inline="always")
-def deriv_stage(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx):
-    """:func:`deriv` for an integrator's stage: the same dx and stored energy (up to rounding), but ws
-    and wm are left undefined (no caller reads them after a stage); the exact model with the
-    probe/cone runs on the scalar path (:func:`_exact_probe_cone_stage`)."""
-    if model == L.EXACT and mtype == MECH_PROBE_CONE:
-        return _exact_probe_cone_stage(bp, mp, md, x, mws, dx)
-    return deriv(model, bp, mtype, mp, md, x, ext, ws, wm, mws, dx)
-
-
-@njit(cache=True, _nrt=False, fastmath=FAST)
-def _exact_probe_cone_stage(bp, mp, md, x, mws, dx):
-    """dx and the stored energy of the exact model with the probe/cone, on scalars, nothing else
-    written (mws is the mechanism's scratch)."""
-    _A, _B, N, R, P, _T0, _T1, V, W, Q = _exact_kinematics(bp, x)
-    u, F, M = probe_cone_stage_terms(mp, md, x[L.AUX : L.AUX + NAUX], Q, R, V, W, mws, dx[L.AUX : L.AUX + NAUX])
-    MA, MB, FN = _body_wrenches(bp, N, R, P, F, M)
-    _exact_rates(bp, x, MA, MB, FN, dx)
-    return u
-
-
 @njit(cache=True, inline="always")
 def _body_wrenches(bp, N, R, P, F, M):
     """The wrench on B (F = F_B_G, M = M_B_G about B's centroid) as each body's equations take it:
@@ -511,8 +356,8 @@ def _body_wrenches(bp, N, R, P, F, M):
     mAy = -M[1] - (pz * Fx - px * Fz)
     mAz = -M[2] - (px * Fy - py * Fx)
     # to A's frame: M_A_A = R_AG M_A_G
-    ra = L.R_AG
-    if bp[L.G_IS_A] > 0.0:
+    ra = bodies.R_AG
+    if bp[bodies.G_IS_A] > 0.0:
         MA = (mAx, mAy, mAz)
     else:
         MA = (
@@ -532,134 +377,302 @@ def _body_wrenches(bp, N, R, P, F, M):
 
 
 @njit(cache=True, inline="always")
-def _exact_rates(bp, x, MA, MB, FN, dx):
-    """dx of the exact model's body states (Newton-Euler of A and B) under (M_A_A, M_B_B, F_B_N)."""
-    mA = bp[L.M_A]
-    mB = bp[L.M_B]
+def exact_rates(bp, x, kin, F, M, dx):
+    """dx of the bodies' entries of x by the exact model (Newton-Euler of each body in N)
+    under the wrench on B (F = F_B_G, M = M_B_G about B's centroid), with the kinematics ``kin``
+    of x."""
+    _A, _B, N, R, P, _T0, _T1, _V, W, _Q = kin
+    MA, MB, FN = _body_wrenches(bp, N, R, P, F, M)
+    mA = bp[bodies.M_A]
+    mB = bp[bodies.M_B]
     for i in range(3):
-        dx[L.XA_P + i] = x[L.XA_V + i]
-        dx[L.XB_P + i] = x[L.XB_V + i]
-    dx[L.XA_V + 0] = -FN[0] / mA
-    dx[L.XA_V + 1] = -FN[1] / mA
-    dx[L.XA_V + 2] = -FN[2] / mA
-    dx[L.XB_V + 0] = FN[0] / mB
-    dx[L.XB_V + 1] = FN[1] / mB
-    dx[L.XB_V + 2] = FN[2] / mB
-    _qdot(x, L.XA_Q, x[L.XA_W], x[L.XA_W + 1], x[L.XA_W + 2], dx)
-    _qdot(x, L.XB_Q, x[L.XB_W], x[L.XB_W + 1], x[L.XB_W + 2], dx)
-    _euler(bp, L.J_A, L.JI_A, x, L.XA_W, MA[0], MA[1], MA[2], dx)
-    _euler(bp, L.J_B, L.JI_B, x, L.XB_W, MB[0], MB[1], MB[2], dx)
-
-
-@njit(cache=True, _nrt=False)
-def normalize_state(model, x):
-    """Keep the quaternions unit (after each step); returns the smallest norm they had."""
-    if model == L.EXACT:
-        na = quat_normalize(x[L.XA_Q : L.XA_Q + 4])
-        nb = quat_normalize(x[L.XB_Q : L.XB_Q + 4])
-        return min(na, nb)
-    return quat_normalize(x[L.XP_QA : L.XP_QA + 4])
-
-
-@njit(cache=True, _nrt=False)
-def inertial_states(model, bp, x, ws, wm, out):
-    """out (26) = both bodies' inertial states in the EXACT layout.
-
-    Paper model: B's are derived from A's and the relative state under the model's own
-    assumption (G treated as inertial): p_NB = p_NA + R_NG p_AB_G, v_NB = v_NA + R_NG v_AB_G,
-    R_NB = R_NG R_GB, w_NB_B = w2. Leaves the relative kinematics in ws/wm.
-    """
-    relative_kinematics(model, bp, x, ws, wm)
-    inertial_states_from_kinematics(model, x, ws, wm, out)
+        dx[XA_P + i] = x[XA_V + i]
+        dx[XB_P + i] = x[XB_V + i]
+    dx[XA_V + 0] = -FN[0] / mA
+    dx[XA_V + 1] = -FN[1] / mA
+    dx[XA_V + 2] = -FN[2] / mA
+    dx[XB_V + 0] = FN[0] / mB
+    dx[XB_V + 1] = FN[1] / mB
+    dx[XB_V + 2] = FN[2] / mB
+    _qdot(x, XA_Q, x[XA_W], x[XA_W + 1], x[XA_W + 2], dx)
+    _qdot(x, XB_Q, x[XB_W], x[XB_W + 1], x[XB_W + 2], dx)
+    _euler(bp, bodies.J_A, bodies.JI_A, x, XA_W, MA[0], MA[1], MA[2], dx)
+    _euler(bp, bodies.J_B, bodies.JI_B, x, XB_W, MB[0], MB[1], MB[2], dx)
 
 
 @njit(cache=True, inline="always")
-def inertial_states_from_kinematics(model, x, ws, wm, out):
-    """:func:`inertial_states` with the relative kinematics of x already in ws/wm (from deriv)."""
-    if model == L.EXACT:
-        for i in range(L.NBODY):
-            out[i] = x[i]
-        return
-    n = W_RNG
+def paper_rates(bp, x, kin, F, M, dx):
+    """dx of the bodies' entries of x by the paper model (eq. 9-13), and A's inertial motion,
+    under the wrench on B (F = F_B_G, M = M_B_G about B's centroid), with the kinematics ``kin``
+    of x."""
+    _A, _B, N, R, P, _T0, _T1, _V, W, _Q = kin
+    MA, MB, FN = _body_wrenches(bp, N, R, P, F, M)
+    mA = bp[bodies.M_A]
+    mB = bp[bodies.M_B]
+    kred = (mA + mB) / (mA * mB)
     for i in range(3):
-        out[L.XA_P + i] = x[L.XP_PA + i]
-        out[L.XA_V + i] = x[L.XP_VA + i]
-        out[L.XA_W + i] = x[L.XP_W1 + i]
-        out[L.XB_W + i] = x[L.XP_W2 + i]
-    for i in range(4):
-        out[L.XA_Q + i] = x[L.XP_QA + i]
+        dx[XP_R + i] = x[XP_V + i]
+    dx[XP_V + 0] = kred * F[0]  # eq. 9 (F_1 = -F_B)
+    dx[XP_V + 1] = kred * F[1]
+    dx[XP_V + 2] = kred * F[2]
+    _euler(bp, bodies.J_A, bodies.JI_A, x, XP_W1, MA[0], MA[1], MA[2], dx)  # eq. 10
+    _euler(bp, bodies.J_B, bodies.JI_B, x, XP_W2, MB[0], MB[1], MB[2], dx)  # eq. 11
+    # eq. 12: w21 in B = R_BG w_GB_G ; eq. 13: Phi' = U w21
+    w0 = R[0] * W[0] + R[3] * W[1] + R[6] * W[2]
+    w1 = R[1] * W[0] + R[4] * W[1] + R[7] * W[2]
+    w2 = R[2] * W[0] + R[5] * W[1] + R[8] * W[2]
+    ca, sa = math.cos(x[XP_PHI]), math.sin(x[XP_PHI])
+    cg, sg = math.cos(x[XP_PHI + 2]), math.sin(x[XP_PHI + 2])
+    tmp = ca * w1 - sa * w2
+    dx[XP_PHI + 1] = tmp / cg  # beta'
+    dx[XP_PHI + 2] = sa * w1 + ca * w2  # gamma'
+    dx[XP_PHI + 0] = w0 - sg / cg * tmp  # alpha'
     for i in range(3):
-        out[L.XB_P + i] = x[L.XP_PA + i] + ws[n + 3 * i] * x[L.XP_R] + ws[n + 3 * i + 1] * x[L.XP_R + 1] + ws[n + 3 * i + 2] * x[L.XP_R + 2]
-        out[L.XB_V + i] = x[L.XP_VA + i] + ws[n + 3 * i] * x[L.XP_V] + ws[n + 3 * i + 1] * x[L.XP_V + 1] + ws[n + 3 * i + 2] * x[L.XP_V + 2]
-    R_NB = wm[1]
-    for i in range(3):
-        for j in range(3):
-            R_NB[i, j] = ws[W_RNB + 3 * i + j]
-    R_to_quat(R_NB, out[L.XB_Q : L.XB_Q + 4])
+        dx[XP_PA + i] = x[XP_VA + i]
+    dx[XP_VA + 0] = -FN[0] / mA
+    dx[XP_VA + 1] = -FN[1] / mA
+    dx[XP_VA + 2] = -FN[2] / mA
+    _qdot(x, XP_QA, x[XP_W1], x[XP_W1 + 1], x[XP_W1 + 2], dx)
+    dx[XP_UNUSED] = 0.0
 
 
-@njit(cache=True, _nrt=False)
-def kinetic_energy(bp, xi):
-    """Total kinetic energy (J) of the inertial states xi (EXACT layout)."""
-    e = 0.0
-    for body in range(2):
-        off = 0 if body == 0 else 13
-        m = bp[L.M_A] if body == 0 else bp[L.M_B]
-        joff = L.J_A if body == 0 else L.J_B
+def model_kernels(dyn):
+    """At compile time, for the numba type ``dyn`` of a dynamics model: its (kinematics, rates)
+    kernels, ``(bp, x) -> kin`` and ``(bp, x, kin, F, M, dx)``, compiled into the right-hand
+    side alone (the other model's equations are not compiled)."""
+    if is_exact_type(dyn):
+        return _exact_kinematics, exact_rates
+    return _paper_kinematics, paper_rates
+
+
+# ---- the right-hand side ------------------------------------------------------------------
+#
+# rhs and evaluate are compiled per source (numba's overload, by the source's type): a mechanism's
+# with the fast flags, its type's wrench kernel compiled in; the sensor's in plain IEEE order.
+# The dynamics model's kinematics and rates are chosen the same way, by the type of ``dyn``
+# (:func:`model_kernels`): each compiles one model's equations (half the compile time of both).
+# They take what they read (the model ``dyn`` and the bodies' ``bp``) rather than the whole
+# Model: a call passes a NamedTuple argument field by field, and a stage is called three times a
+# step.
+
+
+def rhs(dyn, bp, src, x, md, dx, mws):
+    """dx = dx/dt (NX,) of the state x of model ``dyn`` (EXACT / PAPER) with bodies ``bp``
+    (BODY) under the wrench of ``src`` (``Model.mech`` or a :class:`Measured` sample), with the
+    mechanism's discrete state md; returns the mechanism's stored energy (J). ``mws`` (NWS,) is
+    the mechanism's scratch (no meaning afterwards). An integrator's stage: nothing else is
+    written. Compiled code only (from Python: :func:`rhs_kernel`)."""
+    raise NotImplementedError("sdhs.dynamics.two_body.rhs runs in compiled code (rhs_kernel from Python)")
+
+
+def evaluate(dyn, bp, src, x, md, dx, ws, wm, mws):
+    """:func:`rhs` of an accepted state, which also leaves its kinematics in ws (:data:`SCRATCH`)
+    and wm[M_RGB] (R_GB), the wrench on B in ws[W_F:W_M+3] (in G, moment about B's centroid)
+    and the mechanism's diagnostics in mws (for its update and the telemetry row). Compiled code
+    only (from Python: :func:`evaluate_kernel`)."""
+    raise NotImplementedError("sdhs.dynamics.two_body.evaluate runs in compiled code (evaluate_kernel from Python)")
+
+
+@overload(rhs, jit_options={"fastmath": FAST, "_nrt": False})
+def _rhs_mechanism(dyn, bp, src, x, md, dx, mws):
+    if _is_measured(src):
+        return None
+    wrench = mechanism.kernels_of(src).wrench
+
+    kinematics_of, rates_of = model_kernels(dyn)
+
+    def impl(dyn, bp, src, x, md, dx, mws):
+        kin = kinematics_of(bp, x)
+        pose = (kin[9], kin[3], kin[7], kin[8])  # p_GB_G, R_GB, v_GB_G, w_GB_G
+        u, F, M = wrench(src.p, md, x[AUX : AUX + NAUX], pose, mws, dx[AUX : AUX + NAUX], False)
+        rates_of(bp, x, kin, F, M, dx)
+        return u
+
+    return impl
+
+
+@overload(rhs, jit_options={"fastmath": FAST, "_nrt": False})
+def _rhs_measured(dyn, bp, src, x, md, dx, mws):
+    if not _is_measured(src):
+        return None
+
+    kinematics_of, rates_of = model_kernels(dyn)
+
+    def impl(dyn, bp, src, x, md, dx, mws):
+        kin = kinematics_of(bp, x)
+        for i in range(NAUX):
+            dx[AUX + i] = 0.0
+        F, M = sensor_to_body(bp, kin[3], src.w)
+        rates_of(bp, x, kin, F, M, dx)
+        return 0.0
+
+    return impl
+
+
+@overload(evaluate, jit_options={"fastmath": FAST, "_nrt": False})
+def _evaluate_mechanism(dyn, bp, src, x, md, dx, ws, wm, mws):
+    if _is_measured(src):
+        return None
+    wrench = mechanism.kernels_of(src).wrench
+
+    kinematics_of, rates_of = model_kernels(dyn)
+
+    def impl(dyn, bp, src, x, md, dx, ws, wm, mws):
+        kin = kinematics_of(bp, x)
+        put_kinematics(dyn, x, kin, ws, wm)
+        pose = (kin[9], kin[3], kin[7], kin[8])
+        u, F, M = wrench(src.p, md, x[AUX : AUX + NAUX], pose, mws, dx[AUX : AUX + NAUX], True)
         for i in range(3):
-            e += 0.5 * m * xi[off + 3 + i] ** 2
+            ws[W_F + i] = F[i]
+            ws[W_M + i] = M[i]
+        rates_of(bp, x, kin, F, M, dx)
+        return u
+
+    return impl
+
+
+@overload(evaluate, jit_options={"fastmath": FAST, "_nrt": False})
+def _evaluate_measured(dyn, bp, src, x, md, dx, ws, wm, mws):
+    if not _is_measured(src):
+        return None
+
+    kinematics_of, rates_of = model_kernels(dyn)
+
+    def impl(dyn, bp, src, x, md, dx, ws, wm, mws):
+        kin = kinematics_of(bp, x)
+        put_kinematics(dyn, x, kin, ws, wm)
+        for i in range(NAUX):
+            dx[AUX + i] = 0.0
+        F, M = sensor_to_body(bp, kin[3], src.w)
         for i in range(3):
-            for j in range(3):
-                e += 0.5 * xi[off + 10 + i] * bp[joff + 3 * i + j] * xi[off + 10 + j]
-    return e
+            ws[W_F + i] = F[i]
+            ws[W_M + i] = M[i]
+        rates_of(bp, x, kin, F, M, dx)
+        return 0.0
+
+    return impl
 
 
-@njit(cache=True, _nrt=False)
-def momentum(bp, x, ws, out):
-    """Inertial states x (EXACT layout): out[0:3] total linear momentum in N, out[3:6] total angular momentum about N's origin."""
-    mA = bp[L.M_A]
-    mB = bp[L.M_B]
-    for i in range(6):
-        out[i] = 0.0
-    for body in range(2):
-        off = 0 if body == 0 else 13
-        m = mA if body == 0 else mB
-        joff = L.J_A if body == 0 else L.J_B
-        _q2r(x, off + 6, ws, W_T1)
-        t = W_T1
-        p = x[off : off + 3]
-        v = x[off + 3 : off + 6]
-        w = x[off + 10 : off + 13]
-        out[0] += m * v[0]
-        out[1] += m * v[1]
-        out[2] += m * v[2]
-        out[3] += m * (p[1] * v[2] - p[2] * v[1])
-        out[4] += m * (p[2] * v[0] - p[0] * v[2])
-        out[5] += m * (p[0] * v[1] - p[1] * v[0])
-        h0 = bp[joff + 0] * w[0] + bp[joff + 1] * w[1] + bp[joff + 2] * w[2]
-        h1 = bp[joff + 3] * w[0] + bp[joff + 4] * w[1] + bp[joff + 5] * w[2]
-        h2 = bp[joff + 6] * w[0] + bp[joff + 7] * w[1] + bp[joff + 8] * w[2]
-        for i in range(3):
-            out[3 + i] += ws[t + 3 * i] * h0 + ws[t + 3 * i + 1] * h1 + ws[t + 3 * i + 2] * h2
+@njit(cache=True, _nrt=False, fastmath=False)
+def rhs_kernel(dyn, bp, src, x, md, dx, mws):
+    """:func:`rhs`, callable from Python (tests, set-up)."""
+    return rhs(dyn, bp, src, x, md, dx, mws)
 
 
-@njit(cache=True, _nrt=False)
-def plate_location(bp, ws, wm, out):
-    """The paper's eq. 14 from the relative kinematics in ws/wm: out = p_GP_G = R_GB p_BP_B + p_GB_G."""
-    g = W_RGB
-    for i in range(3):
-        out[i] = (
-            ws[g + 3 * i] * bp[L.P_BP_B]
-            + ws[g + 3 * i + 1] * bp[L.P_BP_B + 1]
-            + ws[g + 3 * i + 2] * bp[L.P_BP_B + 2]
-            + ws[W_PGB + i]
-        )
+@njit(cache=True, _nrt=False, fastmath=False)
+def evaluate_kernel(dyn, bp, src, x, md, dx, ws, wm, mws):
+    """:func:`evaluate`, callable from Python (tests, set-up)."""
+    return evaluate(dyn, bp, src, x, md, dx, ws, wm, mws)
 
 
-@njit(cache=True, _nrt=False)
+# ---- after a step, and the invariants -----------------------------------------------------
+
+
+@njit(cache=True, _nrt=False, fastmath=False)
+def normalize_state(dyn, x):
+    """Keep the quaternions unit (after each step); returns the smallest norm they had."""
+    if dyn.code == EXACT_CODE:
+        na = quat_normalize(x[XA_Q : XA_Q + 4])
+        nb = quat_normalize(x[XB_Q : XB_Q + 4])
+        return min(na, nb)
+    return quat_normalize(x[XP_QA : XP_QA + 4])
+
+
+@njit(cache=True, _nrt=False, fastmath=False)
 def all_finite(x):
     """True if no entry of x is NaN or infinite (no early exit: a branch-free loop is cheaper here)."""
     ok = True
     for i in range(x.shape[0]):
         ok = ok & math.isfinite(x[i])
     return ok
+
+
+@njit(cache=True, inline="always")
+def inertial_states_from_kinematics(dyn, x, ws, wm, out):
+    """out (NBODY,) = both bodies' inertial states in the exact layout, with the kinematics of x
+    in ws/wm (:func:`evaluate`). Paper model: B's are derived from A's and the relative state
+    under the model's own assumption (G treated as inertial): p_NB = p_NA + R_NG p_AB_G,
+    v_NB = v_NA + R_NG v_AB_G, R_NB = R_NG R_GB, w_NB_B = w2."""
+    if dyn.code == EXACT_CODE:
+        for i in range(NBODY):
+            out[i] = x[i]
+        return
+    n = W_RNG
+    for i in range(3):
+        out[XA_P + i] = x[XP_PA + i]
+        out[XA_V + i] = x[XP_VA + i]
+        out[XA_W + i] = x[XP_W1 + i]
+        out[XB_W + i] = x[XP_W2 + i]
+    for i in range(4):
+        out[XA_Q + i] = x[XP_QA + i]
+    for i in range(3):
+        out[XB_P + i] = x[XP_PA + i] + ws[n + 3 * i] * x[XP_R] + ws[n + 3 * i + 1] * x[XP_R + 1] + ws[n + 3 * i + 2] * x[XP_R + 2]
+        out[XB_V + i] = x[XP_VA + i] + ws[n + 3 * i] * x[XP_V] + ws[n + 3 * i + 1] * x[XP_V + 1] + ws[n + 3 * i + 2] * x[XP_V + 2]
+    R_NB = wm[1]
+    for i in range(3):
+        for j in range(3):
+            R_NB[i, j] = ws[W_RNB + 3 * i + j]
+    R_to_quat(R_NB, out[XB_Q : XB_Q + 4])
+
+
+@njit(cache=True, inline="always")
+def kinetic_energy(bp, xi):
+    """Total kinetic energy (J) of the inertial states xi (exact layout)."""
+    e = 0.0
+    for body in range(2):
+        off = XA_P if body == 0 else XB_P
+        mass = bp[bodies.M_A] if body == 0 else bp[bodies.M_B]
+        joff = bodies.J_A if body == 0 else bodies.J_B
+        for i in range(3):
+            e += 0.5 * mass * xi[off + 3 + i] ** 2
+        for i in range(3):
+            for j in range(3):
+                e += 0.5 * xi[off + 10 + i] * bp[joff + 3 * i + j] * xi[off + 10 + j]
+    return e
+
+
+@njit(cache=True, inline="always")
+def momentum(bp, xi, out):
+    """Inertial states xi (exact layout): out[0:3] total linear momentum in N, out[3:6] total
+    angular momentum about N's origin."""
+    for i in range(6):
+        out[i] = 0.0
+    for body in range(2):
+        off = XA_P if body == 0 else XB_P
+        mass = bp[bodies.M_A] if body == 0 else bp[bodies.M_B]
+        joff = bodies.J_A if body == 0 else bodies.J_B
+        q = off + 6
+        w_, a, b, c = xi[q], xi[q + 1], xi[q + 2], xi[q + 3]
+        s = 2.0 / (w_ * w_ + a * a + b * b + c * c)
+        R = (
+            1.0 - s * (b * b + c * c), s * (a * b - w_ * c), s * (a * c + w_ * b),
+            s * (a * b + w_ * c), 1.0 - s * (a * a + c * c), s * (b * c - w_ * a),
+            s * (a * c - w_ * b), s * (b * c + w_ * a), 1.0 - s * (a * a + b * b),
+        )  # fmt: skip
+        p0, p1, p2 = xi[off], xi[off + 1], xi[off + 2]
+        v0, v1, v2 = xi[off + 3], xi[off + 4], xi[off + 5]
+        w0, w1, w2 = xi[off + 10], xi[off + 11], xi[off + 12]
+        out[0] += mass * v0
+        out[1] += mass * v1
+        out[2] += mass * v2
+        out[3] += mass * (p1 * v2 - p2 * v1)
+        out[4] += mass * (p2 * v0 - p0 * v2)
+        out[5] += mass * (p0 * v1 - p1 * v0)
+        h0 = bp[joff + 0] * w0 + bp[joff + 1] * w1 + bp[joff + 2] * w2
+        h1 = bp[joff + 3] * w0 + bp[joff + 4] * w1 + bp[joff + 5] * w2
+        h2 = bp[joff + 6] * w0 + bp[joff + 7] * w1 + bp[joff + 8] * w2
+        for i in range(3):
+            out[3 + i] += R[3 * i] * h0 + R[3 * i + 1] * h1 + R[3 * i + 2] * h2
+
+
+@njit(cache=True, inline="always")
+def plate_location(bp, ws, out):
+    """The paper's eq. 14 from the relative kinematics in ws: out = p_GP_G = R_GB p_BP_B + p_GB_G."""
+    g = W_RGB
+    for i in range(3):
+        out[i] = (
+            ws[g + 3 * i] * bp[bodies.P_BP_B]
+            + ws[g + 3 * i + 1] * bp[bodies.P_BP_B + 1]
+            + ws[g + 3 * i + 2] * bp[bodies.P_BP_B + 2]
+            + ws[W_PGB + i]
+        )

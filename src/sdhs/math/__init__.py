@@ -1,22 +1,22 @@
 """Rotations (quaternion wxyz, the paper's Cardan y-z-x), skew, wrench and twist transfer."""
 
 from sdhs.math.rotations import (
-    cardan_to_R_new,
-    quat_mul_new,
-    quat_to_R_new,
-    R_to_cardan_new,
-    R_to_quat_new,
-    skew_new,
+    R_from_cardan,
+    quat_product,
+    R_from_quat,
+    cardan_from_R,
+    quat_from_R,
+    skew_matrix,
 )
-from sdhs.math.wrench import transfer_twist_new, transfer_wrench_new
+from sdhs.math.wrench import velocity_transferred, moment_transferred
 
 __all__ = [
-    "cardan_to_R_new",
-    "quat_mul_new",
-    "quat_to_R_new",
-    "R_to_cardan_new",
-    "R_to_quat_new",
-    "skew_new",
-    "transfer_twist_new",
-    "transfer_wrench_new",
+    "R_from_cardan",
+    "quat_product",
+    "R_from_quat",
+    "cardan_from_R",
+    "quat_from_R",
+    "skew_matrix",
+    "velocity_transferred",
+    "moment_transferred",
 ]

@@ -1,9 +1,9 @@
 """A small seeded random generator for compiled kernels: xoshiro256** on a uint64[4] state.
 
 The sensor model draws its white noise inside the realtime rig's tick. A
-``numpy.random.Generator`` passed into a numba kernel costs about 10 us per call to unbox
-(measured on the 2-core VM, 0.1 us for a plain array), more than the whole tick's physics,
-so the kernels take their generator state as a plain ``uint64`` array instead:
+``numpy.random.Generator`` passed into a numba kernel is unboxed on every call, which costs
+far more than passing a plain array, so the kernels take their generator state as a plain
+``uint64`` array instead:
 
 * :func:`rng_state` seeds the 4-word state from an integer with SplitMix64, as the
   generator's authors recommend (Blackman & Vigna, "Scrambled linear pseudorandom number
@@ -54,7 +54,7 @@ def _rotl(x, k):
     return (x << np.uint64(k)) | (x >> np.uint64(64 - k))
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def rng_next(s):
     """xoshiro256**: the next uint64 of the stream; advances ``s`` (uint64[4]) in place."""
     result = _rotl(s[1] * np.uint64(5), 7) * np.uint64(9)
@@ -68,13 +68,13 @@ def rng_next(s):
     return result
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def rng_uniform(s):
     """A double in [0, 1): the top 53 bits of :func:`rng_next` times 2^-53."""
     return float(rng_next(s) >> np.uint64(11)) * (1.0 / 9007199254740992.0)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def rng_normal(s):
     """A standard normal: Box-Muller, ``sqrt(-2 ln u1) cos(2 pi u2)`` with u1 in (0, 1]."""
     u1 = 1.0 - rng_uniform(s)

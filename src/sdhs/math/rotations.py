@@ -12,8 +12,10 @@ Conventions (docs/conventions.md):
   singular and :func:`R_to_cardan_yzx` returns alpha = 0 and puts the whole free angle in beta.
 
 All functions are numba-compiled, take flat float64 arrays (3-vectors, 4-vectors, 3x3
-matrices) and write into an ``out`` argument, so per-step code allocates nothing. Their
-``*_new`` wrappers below return fresh arrays for use outside hot loops.
+matrices) and write into an ``out`` argument, so per-step code allocates nothing. The
+wrappers at the end (:func:`R_from_quat`, :func:`quat_from_R`, :func:`R_from_cardan`,
+:func:`cardan_from_R`, :func:`quat_product`, :func:`skew_matrix`) return fresh arrays for
+use outside hot loops.
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ def skew(v, out):
     out[2, 2] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def cross(a, b, out):
     """out = a x b (out must not alias a or b)."""
     out[0] = a[1] * b[2] - a[2] * b[1]
@@ -49,21 +51,21 @@ def cross(a, b, out):
     out[2] = a[0] * b[1] - a[1] * b[0]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def mat_vec(R, v, out):
     """out = R v (out must not alias v)."""
     for i in range(3):
         out[i] = R[i, 0] * v[0] + R[i, 1] * v[1] + R[i, 2] * v[2]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def mat_T_vec(R, v, out):
     """out = R^T v (out must not alias v)."""
     for i in range(3):
         out[i] = R[0, i] * v[0] + R[1, i] * v[1] + R[2, i] * v[2]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def mat_mat(A, B, out):
     """out = A B (3x3, out must not alias A or B)."""
     for i in range(3):
@@ -71,7 +73,7 @@ def mat_mat(A, B, out):
             out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def mat_T_mat(A, B, out):
     """out = A^T B (3x3, out must not alias A or B)."""
     for i in range(3):
@@ -79,7 +81,7 @@ def mat_T_mat(A, B, out):
             out[i, j] = A[0, i] * B[0, j] + A[1, i] * B[1, j] + A[2, i] * B[2, j]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def quat_mul(a, b, out):
     """Hamilton product out = a (x) b, scalar first (out must not alias a or b)."""
     aw, ax, ay, az = a[0], a[1], a[2], a[3]
@@ -90,7 +92,7 @@ def quat_mul(a, b, out):
     out[3] = aw * bz + ax * by - ay * bx + az * bw
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def quat_conj(q, out):
     """out = conjugate of q (the inverse of a unit quaternion)."""
     out[0] = q[0]
@@ -99,7 +101,7 @@ def quat_conj(q, out):
     out[3] = -q[3]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def quat_normalize(q):
     """Scale q in place to unit norm; returns the norm it had."""
     n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
@@ -111,7 +113,7 @@ def quat_normalize(q):
     return n
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def quat_to_R(q, out):
     """Rotation matrix of a quaternion (normalised on the fly), R_AB from q_AB."""
     w, x, y, z = q[0], q[1], q[2], q[3]
@@ -127,7 +129,7 @@ def quat_to_R(q, out):
     out[2, 2] = 1.0 - s * (x * x + y * y)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def R_to_quat(R, out):
     """Quaternion (w >= 0) of a rotation matrix, Shepperd's method (robust at every angle)."""
     tr = R[0, 0] + R[1, 1] + R[2, 2]
@@ -161,7 +163,7 @@ def R_to_quat(R, out):
     quat_normalize(out)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def quat_derivative(q, w_body, out):
     """out = dq/dt = 1/2 q (x) (0, w_body), w_body the rate in the rotated (body) frame."""
     w, x, y, z = q[0], q[1], q[2], q[3]
@@ -172,7 +174,7 @@ def quat_derivative(q, w_body, out):
     out[3] = 0.5 * (w * s + x * r - y * p)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def cardan_yzx_to_R(alpha, beta, gamma, out):
     """R_GB = Ry(beta) Rz(gamma) Rx(alpha), the paper's relative-orientation convention."""
     ca, sa = math.cos(alpha), math.sin(alpha)
@@ -189,7 +191,7 @@ def cardan_yzx_to_R(alpha, beta, gamma, out):
     out[2, 2] = -sb * sg * sa + cb * ca
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def R_to_cardan_yzx(R, out):
     """Cardan angles out = (alpha, beta, gamma) of R = Ry(beta) Rz(gamma) Rx(alpha).
 
@@ -213,7 +215,7 @@ def R_to_cardan_yzx(R, out):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def cardan_yzx_rates(phi, w_B, out):
     """The paper's eq. 13: out = (alpha', beta', gamma') from w_GB_B (rate of B relative to G, in B).
 
@@ -232,7 +234,7 @@ def cardan_yzx_rates(phi, w_B, out):
     out[0] = w_B[0] - math.sin(g) / cg * tmp
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def cardan_yzx_rate_matrix(phi, out):
     """The paper's matrix U of eq. 13: (beta', gamma', alpha') = U w_GB_B (rows in the paper's order)."""
     a = phi[0]
@@ -254,39 +256,43 @@ def cardan_yzx_rate_matrix(phi, out):
 # ---- convenience wrappers (allocate; for set-up code, tests and scripts) ----------------
 
 
-def quat_to_R_new(q) -> np.ndarray:
+def R_from_quat(q) -> np.ndarray:
+    """The rotation matrix (3, 3) of the unit quaternion q (4,), scalar first (w, x, y, z)."""
     out = np.empty((3, 3))
     quat_to_R(np.ascontiguousarray(q, dtype=np.float64), out)
     return out
 
 
-def R_to_quat_new(R) -> np.ndarray:
+def quat_from_R(R) -> np.ndarray:
+    """The unit quaternion (4,), scalar first and w >= 0, of the rotation matrix R (3, 3)."""
     out = np.empty(4)
     R_to_quat(np.ascontiguousarray(R, dtype=np.float64), out)
     return out
 
 
-def cardan_to_R_new(phi) -> np.ndarray:
-    """R_GB from Phi = (alpha, beta, gamma)."""
+def R_from_cardan(phi) -> np.ndarray:
+    """R_GB (3, 3) from the paper's Cardan angles Phi = (alpha, beta, gamma) (3,) rad, y-z-x."""
     out = np.empty((3, 3))
     cardan_yzx_to_R(float(phi[0]), float(phi[1]), float(phi[2]), out)
     return out
 
 
-def R_to_cardan_new(R) -> np.ndarray:
-    """Phi = (alpha, beta, gamma) from R_GB."""
+def cardan_from_R(R) -> np.ndarray:
+    """The paper's Cardan angles Phi = (alpha, beta, gamma) (3,) rad, y-z-x, from R_GB (3, 3)."""
     out = np.empty(3)
     R_to_cardan_yzx(np.ascontiguousarray(R, dtype=np.float64), out)
     return out
 
 
-def quat_mul_new(a, b) -> np.ndarray:
+def quat_product(a, b) -> np.ndarray:
+    """The Hamilton product a * b (4,) of two quaternions (4,), scalar first: the rotation b, then a."""
     out = np.empty(4)
     quat_mul(np.ascontiguousarray(a, dtype=np.float64), np.ascontiguousarray(b, dtype=np.float64), out)
     return out
 
 
-def skew_new(v) -> np.ndarray:
+def skew_matrix(v) -> np.ndarray:
+    """The cross-product matrix (3, 3) of v (3,): skew_matrix(v) @ u == v x u."""
     out = np.empty((3, 3))
     skew(np.ascontiguousarray(v, dtype=np.float64), out)
     return out

@@ -13,48 +13,79 @@ changes theta by ``Jl^-1(theta) dphi``, this couple is exactly ``-dU/dphi`` for 
 diagonal, so the spring conserves energy (for equal kr_i it reduces to ``-kr theta``). The
 dampers dissipate ``d'.Ct d' + w.Cr w`` (aux NXM+0 and NXM+1). Rest: the frames coincide.
 
-``mp`` layout::
-
-    [0:3] p_GFa_G  [3:12] R_GFa (row-major)  [12:15] p_BFb_B  [15:24] R_BFb (row-major)
-    [24:27] kt (N/m)  [27:30] ct (N s/m)  [30:33] kr (N m/rad)  [33:36] cr (N m s/rad)
-
-Telemetry: d (3, m, in Fa), theta (3, rad, in Fa), |F| (N), |couple| (N m).
+Parameters: :data:`PARAMS`. Telemetry: d (3, m, in Fa), theta (3, rad, in Fa), |F| (N), |couple| (N m).
 """
 
 from __future__ import annotations
 
 import math
 
+from typing import NamedTuple
+
+import numpy as np
 from numba import njit
 
-from sdhs.math.rotations import R_to_quat
-from sdhs.mechanism.slots import NXM, WS_DIAG, WS_TMP
+from sdhs.config.mechanisms import Buffer6Mechanism
+from sdhs.layout import Layout, mat3, vec3
+from sdhs.math.rotations import R_to_quat, R_from_quat
+from sdhs.mechanism.geometry import frame_maps
+from sdhs.mechanism.interface import Built, Column, MechanismType
+from sdhs.mechanism.slots import NAUX, ND, NTEL, NXM, WS_DIAG, WS_TMP
 
-P_PA = 0
-P_RA = 3
-P_PB = 12
-P_RB = 15
-P_KT = 24
-P_CT = 27
-P_KR = 30
-P_CR = 33
-NP = 36
+CODE = 3
 
-TEL_NAMES = ("d_x", "d_y", "d_z", "theta_x", "theta_y", "theta_z", "F_buffer", "M_buffer")
+PARAMS = Layout("buffer6.params", [
+    vec3("frame_active", "m", "G", "p_GFa_G: origin of the frame Fa on A"),
+    mat3("R_GFa", "G", "orientation of Fa"),
+    vec3("frame_passive", "m", "B", "p_BFb_B: origin of the frame Fb on B"),
+    mat3("R_BFb", "B", "orientation of Fb"),
+    vec3("stiffness", "N/m", "Fa", "kt"),
+    vec3("damping", "N s/m", "Fa", "ct"),
+    vec3("rot_stiffness", "N m/rad", "Fa", "kr"),
+    vec3("rot_damping", "N m s/rad", "Fa", "cr"),
+])
+P_PA = PARAMS.at("frame_active")
+P_RA = PARAMS.at("R_GFa")
+P_PB = PARAMS.at("frame_passive")
+P_RB = PARAMS.at("R_BFb")
+P_KT = PARAMS.at("stiffness")
+P_CT = PARAMS.at("damping")
+P_KR = PARAMS.at("rot_stiffness")
+P_CR = PARAMS.at("rot_damping")
+NP = PARAMS.size
+
+DISS_NAMES = ("buffer_translational", "buffer_rotational")
+COLUMNS = (
+    Column("d_x", "m", "offset d of Fb from Fa, in Fa"),
+    Column("d_y", "m", "offset d of Fb from Fa, in Fa"),
+    Column("d_z", "m", "offset d of Fb from Fa, in Fa"),
+    Column("theta_x", "rad", "rotation vector theta of R_FaFb, in Fa"),
+    Column("theta_y", "rad", "rotation vector theta of R_FaFb, in Fa"),
+    Column("theta_z", "rad", "rotation vector theta of R_FaFb, in Fa"),
+    Column("F_buffer", "N", "|force| of the buffer"),
+    Column("M_buffer", "N m", "|couple| of the buffer"),
+)
+TEL_NAMES = tuple(c.name for c in COLUMNS)
 
 
-@njit(cache=True)
+class Buffer6Params(NamedTuple):
+    """The 6-DOF buffer's compiled constants: ``p`` (NP,), read-only, layout :data:`PARAMS`."""
+
+    p: np.ndarray
+
+
+@njit(cache=True, fastmath=False)
 def buffer6_eval(mp, p_GB_G, R_GB, v_GB_G, w_GB_G, ws, out_w, out_daux):
-    """Wrench on B (in G, about B's centroid) and damper powers; returns stored energy (J).
-
-    Also writes d (3), theta (3), |F|, |couple| to ws[WS_DIAG:+8].
+    """Wrench on B (in G, about B's centroid) into out_w and damper powers; returns stored
+    energy (J). The pose as tuples (R_GB row-major 9). Also writes d (3), theta (3), |F|,
+    |couple| to ws[WS_DIAG:+8].
     """
     ra = mp[P_RA:P_RA + 9]
     rb = mp[P_RB:P_RB + 9]
     # lever of Fb from B's centroid, in G
-    lx = R_GB[0, 0] * mp[P_PB] + R_GB[0, 1] * mp[P_PB + 1] + R_GB[0, 2] * mp[P_PB + 2]
-    ly = R_GB[1, 0] * mp[P_PB] + R_GB[1, 1] * mp[P_PB + 1] + R_GB[1, 2] * mp[P_PB + 2]
-    lz = R_GB[2, 0] * mp[P_PB] + R_GB[2, 1] * mp[P_PB + 1] + R_GB[2, 2] * mp[P_PB + 2]
+    lx = R_GB[0] * mp[P_PB] + R_GB[1] * mp[P_PB + 1] + R_GB[2] * mp[P_PB + 2]
+    ly = R_GB[3] * mp[P_PB] + R_GB[4] * mp[P_PB + 1] + R_GB[5] * mp[P_PB + 2]
+    lz = R_GB[6] * mp[P_PB] + R_GB[7] * mp[P_PB + 1] + R_GB[8] * mp[P_PB + 2]
     dgx = p_GB_G[0] + lx - mp[P_PA]
     dgy = p_GB_G[1] + ly - mp[P_PA + 1]
     dgz = p_GB_G[2] + lz - mp[P_PA + 2]
@@ -69,7 +100,7 @@ def buffer6_eval(mp, p_GB_G, R_GB, v_GB_G, w_GB_G, ws, out_w, out_daux):
             s = 0.0
             for k in range(3):
                 # (R_GFa^T R_GB)[i, k] = sum_m ra[m, i] R_GB[m, k]
-                rk = ra[i] * R_GB[0, k] + ra[3 + i] * R_GB[1, k] + ra[6 + i] * R_GB[2, k]
+                rk = ra[i] * R_GB[3 * 0 + k] + ra[3 + i] * R_GB[3 * 1 + k] + ra[6 + i] * R_GB[3 * 2 + k]
                 s += rk * rb[3 * k + j]
             tmp[i, j] = s
     q = ws[WS_TMP + 9:WS_TMP + 13]
@@ -124,3 +155,63 @@ def buffer6_eval(mp, p_GB_G, R_GB, v_GB_G, w_GB_G, ws, out_w, out_daux):
     ws[WS_DIAG + 6] = math.sqrt(fa[0] * fa[0] + fa[1] * fa[1] + fa[2] * fa[2])
     ws[WS_DIAG + 7] = math.sqrt(ma[0] * ma[0] + ma[1] * ma[1] + ma[2] * ma[2])
     return u
+
+
+@njit(cache=True, fastmath=False)
+def wrench(mp, md, aux, pose, ws, daux, diag):
+    """The 6-DOF buffer's wrench on B (sdhs.mechanism.interface); it always leaves its
+    diagnostics in ws."""
+    p_GB_G, R_GB, v_GB_G, w_GB_G = pose
+    for i in range(NAUX):
+        daux[i] = 0.0
+    w6 = ws[WS_TMP + 20:WS_TMP + 26]
+    u = buffer6_eval(mp, p_GB_G, R_GB, v_GB_G, w_GB_G, ws, w6, daux)
+    return u, (w6[0], w6[1], w6[2]), (w6[3], w6[4], w6[5])
+
+
+@njit(cache=True, fastmath=False)
+def update(mp, md, aux, ws, t):
+    """No discrete events."""
+    return 0
+
+
+@njit(cache=True, fastmath=False)
+def telemetry(mp, md, aux, ws, out_tel):
+    """d, theta, |F|, |couple| (:data:`COLUMNS`) from the diagnostics of :func:`wrench`."""
+    for i in range(NTEL):
+        out_tel[i] = 0.0
+    for i in range(8):
+        out_tel[i] = ws[WS_DIAG + i]
+
+
+def build(spec: Buffer6Mechanism, p_AG_A, R_AG) -> Built:
+    """The compiled constants of a 6-DOF buffer spec; ``p_AG_A``, ``R_AG`` locate G on A."""
+    to_G, _ = frame_maps(p_AG_A, R_AG)
+    R_GA = np.asarray(R_AG, float).T
+    mp = np.zeros(NP)
+    R_AFa = R_from_quat(spec.q_active)
+    mp[PARAMS.span("frame_active")] = to_G(spec.frame_active)
+    mp[PARAMS.span("R_GFa")] = (R_GA @ R_AFa).ravel()
+    mp[PARAMS.span("frame_passive")] = spec.frame_passive
+    mp[PARAMS.span("R_BFb")] = R_from_quat(spec.q_passive).ravel()
+    mp[PARAMS.span("stiffness")] = spec.stiffness
+    mp[PARAMS.span("damping")] = spec.damping
+    mp[PARAMS.span("rot_stiffness")] = spec.rot_stiffness
+    mp[PARAMS.span("rot_damping")] = spec.rot_damping
+    mp.setflags(write=False)
+    return Built(Buffer6Params(mp), np.zeros(ND), np.zeros(NAUX))
+
+
+TYPE = MechanismType(
+    code=CODE,
+    name="buffer6",
+    spec=Buffer6Mechanism,
+    params=Buffer6Params,
+    build=build,
+    wrench=wrench,
+    update=update,
+    telemetry=telemetry,
+    dissipation=DISS_NAMES,
+    columns=COLUMNS,
+    doc="6-DOF linear spring-damper between a frame on A and a frame on B",
+)

@@ -30,16 +30,27 @@ import numpy as np
 from numba import njit
 from scipy.optimize import brentq
 
-# ---- law block layout (offsets inside the block) ------------------------------------------
-CL_LAW = 0  #: 0 Kelvin-Voigt, 1 Hunt-Crossley
-CL_K = 1  #: stiffness, N/m (KV) or N/m^n (HC)
-CL_N = 2  #: exponent n (1 for KV)
-CL_C = 3  #: KV damping, N s/m
-CL_A = 4  #: HC damping factor a = D v0 (dimensionless)
-CL_VFLOOR = 5  #: lower bound of v0 in D = a / v0, m/s
-CL_MU = 6  #: friction coefficient
-CL_EPS = 7  #: friction regularisation speed, m/s
-NCL = 8
+from sdhs.layout import Layout, scalar
+
+LAW = Layout("contact_law", [
+    scalar("law", "-", "0 Kelvin-Voigt, 1 Hunt-Crossley"),
+    scalar("stiffness", "N/m^n", "k: N/m (Kelvin-Voigt) or N/m^n (Hunt-Crossley)"),
+    scalar("exponent", "-", "n (1 for Kelvin-Voigt)"),
+    scalar("damping", "N s/m", "Kelvin-Voigt damping c"),
+    scalar("hc_factor", "-", "Hunt-Crossley damping factor a = D v0"),
+    scalar("min_impact_speed", "m/s", "lower bound of v0 in D = a / v0"),
+    scalar("friction", "-", "friction coefficient mu"),
+    scalar("friction_speed", "m/s", "friction regularisation speed eps"),
+])
+CL_LAW = LAW.at("law")
+CL_K = LAW.at("stiffness")
+CL_N = LAW.at("exponent")
+CL_C = LAW.at("damping")
+CL_A = LAW.at("hc_factor")
+CL_VFLOOR = LAW.at("min_impact_speed")
+CL_MU = LAW.at("friction")
+CL_EPS = LAW.at("friction_speed")
+NCL = LAW.size
 
 LAW_KELVIN_VOIGT = 0
 LAW_HUNT_CROSSLEY = 1
@@ -143,6 +154,13 @@ def law_block(law: str, stiffness: float, exponent: float, damping: float, resti
     return cl
 
 
+def law_block_of(contact) -> np.ndarray:
+    """The block of a scenario's ``contact`` section (sdhs.config.mechanisms.ContactLaw)."""
+    c = contact
+    return law_block(c.law, c.stiffness, c.exponent, c.damping, c.restitution, c.damping_law, c.min_impact_speed,
+                     c.friction, c.friction_speed)
+
+
 # ---- compiled kernels ---------------------------------------------------------------------
 
 
@@ -215,7 +233,7 @@ def point_contact_terms(mp, o, delta, nx, ny, nz, cx, cy, cz, px, py, pz, vx, vy
     )
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def point_contact(mp, o, delta, nx, ny, nz, cx, cy, cz, px, py, pz, vx, vy, vz, wx, wy, wz, v0, res):
     """Force of one contact on the body Q (the one the normal points into) and its bookkeeping.
 

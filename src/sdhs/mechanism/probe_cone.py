@@ -25,7 +25,7 @@ and friction of :mod:`sdhs.mechanism.contact_laws`. Latch pawls in the bore, ``-
 a conservative bump ``E_p sin^2(pi (xi + w_p) / w_p)`` that the tip must push past (it resists,
 then pulls the head in), plus a damper ``c_p xi'``.
 
-Capture (mech_update): the tip centre at ``xi >= 0`` within the radial tolerance, slower than
+Capture (:func:`update`): the tip centre at ``xi >= 0`` within the radial tolerance, slower than
 the latch's maximum speed and touching no wall. Then the latch closes over ``tau``: ``lam``
 rises at 1/tau to 1 and the grip ``f(lam) = 10 lam^3 - 15 lam^4 + 6 lam^5`` scales the
 spherical joint (a stiff spring-damper holding H where the jaws caught it) and the aligning
@@ -40,114 +40,189 @@ derivative of kinetic + stored energy is ``-f c_j |H'|^2 - c_a s'^2 - c_l |d'|^2
 - (k_a s + c_a s' + F_stop) r' + 1/2 k_j |H - S*|^2 df/dt`` (plus the aligning spring's
 analogue): dampers, the retraction drive and the closing latch, each booked in its slot.
 Retraction (optional) moves the buffer's carriage at speed v_r up to r_final (stopped by
-mech_update), pulling the craft together.
+:func:`update`), pulling the craft together.
 
-``aux``: [0] s  [1] d1  [2] d2  [3] lam  [4] r  (m, m, m, -, m);
-dissipation slots NXM + (see DISS_NAMES).
+Arrays: parameters :data:`PARAMS`, discrete state :data:`DISCRETE`, continuous states
+:data:`STATES` and the dissipation accumulators :data:`DISS_NAMES` in aux, diagnostics
+:data:`DIAG` in ws (sdhs.mechanism.slots).
 
-Cost (bench/bench_mechanism.py): the kernel works on scalars (pose in, wrench out), computes
-the diagnostics only for mech_update / mech_telemetry, and skips the contact geometry where a
-cheap bound shows there is no contact (the tip in front of the mouth plane; the rod away from
-the rim). A contact's penetration diagnostic is then <= 0 like any other non-contact's: only its
-sign is used (its value carries no meaning).
+The kernel works on scalars (pose in, wrench out), computes the diagnostics only when asked
+(for :func:`update` and :func:`telemetry`), and skips the contact geometry where a cheap bound
+shows there is no contact (the tip in front of the mouth plane; the rod away from the rim). A
+contact's penetration diagnostic is then <= 0 like any other non-contact's: only its sign is
+used (its value carries no meaning).
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
-from numba import njit
+import numpy as np
+from numba import njit, typeof, types
 
+from sdhs.config.mechanisms import ProbeConeMechanism
+from sdhs.layout import Block, Layout, scalar, vec3
 from sdhs.math.fp import FAST
-from sdhs.mechanism import contact_laws as CL
+from sdhs.mechanism import contact_laws
+from sdhs.mechanism.geometry import frame_maps, normal_to, unit_vector
+from sdhs.mechanism.interface import Built, Column, MechanismType
+from sdhs.mechanism.relative_pose import pose_of_q_in_c_tuples, wrench_on_b_tuple
 from sdhs.mechanism.slots import (
+    AUX,
     END_ALIGNED,
     END_BOUNCED_OFF,
     END_ESCAPED,
+    END_FAILURES,
+    END_NAMES,
     END_NO_CAPTURE,
     END_NONE,
     END_OUT_OF_STROKE,
+    NAUX,
+    ND,
+    NDIAG,
+    NTEL,
+    NWS as NWS_MECH,
     NXM,
     WS_DIAG,
-    WS_P,
-    WS_R,
-    WS_V,
-    WS_W,
-    WS_WQ,
 )
 
-# ---- mp layout ------------------------------------------------------------------------------
-P_ON_B = 0  #: 1 if the probe is on B
-P_S = 1  #: socket point S in C (3)
-P_A = 4  #: cone axis a in C (3, unit, mouth -> socket)
-P_E1 = 7  #: a unit vector normal to a in C (radial direction when the tip is on the axis)
-P_COS = 10  #: cos(half-angle)
-P_SIN = 11  #: sin(half-angle)
-P_RM = 12  #: mouth radius R_m
-P_XIM = 13  #: xi of the mouth plane (< 0)
-P_RF = 14  #: flange outer radius R_f
-P_XIT = 15  #: xi of the throat
-P_RB = 16  #: bore radius r_b
-P_XIB = 17  #: xi of the bottom face
-P_LC = 18  #: length of the cone's generator (mouth rim -> throat)
-P_B = 19  #: probe base b in Q (3)
-P_U = 22  #: probe axis u in Q (3)
-P_V1 = 25  #: lateral axis v1 in Q (3)
-P_V2 = 28  #: lateral axis v2 = u x v1 in Q (3)
-P_L = 31  #: base -> tip centre, extended (m)
-P_RT = 32  #: tip radius
-P_RR = 33  #: rod radius
-P_LROD = 34  #: rod capsule length (to where the rod meets the tip sphere)
-P_PW = 35  #: pawl zone width w_p
-P_PE = 36  #: pawl energy barrier E_p (J)
-P_PC = 37  #: pawl damping (N s/m)
-P_LTOL = 38  #: latch radial tolerance (m)
-P_LVMAX = 39  #: latch maximum relative speed of the tip (m/s)
-P_LTAU = 40  #: latch closing time (s)
-P_KJ = 41  #: joint stiffness (N/m)
-P_CJ = 42  #: joint damping (N s/m)
-P_KA = 43  #: axial buffer stiffness (N/m)
-P_CA = 44  #: axial buffer damping (N s/m)
-P_SMIN = 45  #: stroke of the extension stop (m, <= 0)
-P_SMAX = 46  #: stroke of the compression stop (m, > 0)
-P_KSTOP = 47  #: end-stop stiffness (N/m)
-P_KL = 48  #: lateral buffer stiffness (N/m)
-P_CL = 49  #: lateral buffer damping (N s/m)
-P_KTH = 50  #: aligning torsion stiffness (N m/rad)
-P_CTH = 51  #: aligning torsion damping (N m s/rad)
-P_RET = 52  #: 1 if the retraction is enabled
-P_VR = 53  #: retraction speed (m/s)
-P_RFIN = 54  #: final retraction travel (m)
-P_RDEL = 55  #: retraction start delay after the latch has closed (s)
-P_ATH = 56  #: aligned: angle tolerance (rad)
-P_ALAT = 57  #: aligned: lateral deflection tolerance (m)
-P_AV = 58  #: aligned: head relative speed tolerance (m/s)
-P_AW = 59  #: aligned: relative bending rate tolerance (rad/s)
-P_AHOLD = 60  #: aligned: how long the tolerances must hold (s)
-P_ENDF = 61  #: 1: failures end the run
-P_ENDA = 62  #: 1: reaching "aligned" ends the run
-P_ESC = 63  #: escape margin in front of the mouth (m)
-P_TMAX = 64  #: capture timeout after the first contact (s, 0: none)
-P_LAW = 65  #: contact law block (tip and rod)
-NP = P_LAW + CL.NCL
+CODE = 4  #: the type's code (sdhs.mechanism.types)
 
-# ---- md layout ------------------------------------------------------------------------------
-MD_PHASE = 0
-MD_LATCHED = 1
-MD_RETRACTING = 2
-MD_RETDONE = 3
-MD_CONTACT_EVER = 4
-MD_T_CONTACT = 5
-MD_T_CAPTURE = 6
-MD_T_CUSHION = 7
-MD_T_RET0 = 8
-MD_T_RET1 = 9
-MD_T_ALIGNED = 10
-MD_T_FAIL = 11
-MD_ALIGN_SINCE = 12
-MD_END = 13
-MD_V0 = 14  #: [14:18] onset speeds of the tip contacts (flange, cone, bore, bottom), [18] rod
-MD_HC = 19  #: [19:22] H - S at capture, in C: where the latch jaws hold the head
+PARAMS = Layout("probe_cone.params", [
+    scalar("probe_on_B", "-", "1 if the probe is on B (C = G, Q = B), 0 if on A"),
+    vec3("socket", "m", "C", "socket point S (where the latched tip centre sits)"),
+    vec3("cone_axis", "-", "C", "cone axis a, unit, mouth -> socket"),
+    vec3("radial", "-", "C", "a unit vector normal to a (radial direction when the tip is on the axis)"),
+    scalar("cos_half_angle"), scalar("sin_half_angle"),
+    scalar("mouth_radius", "m", "R_m"),
+    scalar("xi_mouth", "m", "xi of the mouth plane (< 0)"),
+    scalar("flange_radius", "m", "flange outer radius R_f"),
+    scalar("xi_throat", "m", "xi of the throat"),
+    scalar("bore_radius", "m", "r_b"),
+    scalar("xi_bottom", "m", "xi of the bottom face"),
+    scalar("generator", "m", "length of the cone's generator (mouth rim -> throat)"),
+    vec3("base", "m", "Q", "probe base b"),
+    vec3("probe_axis", "-", "Q", "probe axis u (base -> tip)"),
+    vec3("lateral_1", "-", "Q", "lateral axis v1"),
+    vec3("lateral_2", "-", "Q", "lateral axis v2 = u x v1"),
+    scalar("length", "m", "base -> tip centre, buffer at rest"),
+    scalar("tip_radius", "m"), scalar("rod_radius", "m"),
+    scalar("rod_length", "m", "rod capsule length (to where the rod meets the tip sphere)"),
+    scalar("pawl_width", "m", "pawl zone width w_p"),
+    scalar("pawl_energy", "J", "pawl energy barrier E_p"),
+    scalar("pawl_damping", "N s/m"),
+    scalar("latch_tolerance", "m", "latch radial tolerance"),
+    scalar("latch_max_speed", "m/s", "latch maximum relative speed of the tip"),
+    scalar("latch_closing_time", "s"),
+    scalar("joint_stiffness", "N/m"), scalar("joint_damping", "N s/m"),
+    scalar("axial_stiffness", "N/m"), scalar("axial_damping", "N s/m"),
+    scalar("stroke_min", "m", "stroke of the extension stop (<= 0)"),
+    scalar("stroke_max", "m", "stroke of the compression stop (> 0)"),
+    scalar("stop_stiffness", "N/m", "end-stop stiffness"),
+    scalar("lateral_stiffness", "N/m"), scalar("lateral_damping", "N s/m"),
+    scalar("aligning_stiffness", "N m/rad"), scalar("aligning_damping", "N m s/rad"),
+    scalar("retraction", "-", "1 if the retraction is enabled"),
+    scalar("retraction_speed", "m/s"),
+    scalar("retraction_travel", "m", "final retraction travel"),
+    scalar("retraction_delay", "s", "retraction start delay after the latch has closed"),
+    scalar("aligned_angle", "rad", "aligned: angle tolerance"),
+    scalar("aligned_lateral", "m", "aligned: lateral deflection tolerance"),
+    scalar("aligned_speed", "m/s", "aligned: head relative speed tolerance"),
+    scalar("aligned_rate", "rad/s", "aligned: relative bending rate tolerance"),
+    scalar("aligned_hold", "s", "aligned: how long the tolerances must hold"),
+    scalar("end_on_failure", "-", "1: failures end the run"),
+    scalar("end_on_aligned", "-", "1: reaching 'aligned' ends the run"),
+    scalar("escape_margin", "m", "escape margin in front of the mouth"),
+    scalar("capture_timeout", "s", "capture timeout after the first contact (0: none)"),
+    Block("law", contact_laws.NCL, "-", "", "contact law block of the tip and the rod (sdhs.mechanism.contact_laws)"),
+])
+P_ON_B = PARAMS.at("probe_on_B")
+P_SOCKET = PARAMS.at("socket")
+P_AXIS = PARAMS.at("cone_axis")
+P_E1 = PARAMS.at("radial")
+P_COS = PARAMS.at("cos_half_angle")
+P_SIN = PARAMS.at("sin_half_angle")
+P_RM = PARAMS.at("mouth_radius")
+P_XIM = PARAMS.at("xi_mouth")
+P_RF = PARAMS.at("flange_radius")
+P_XIT = PARAMS.at("xi_throat")
+P_RB = PARAMS.at("bore_radius")
+P_XIB = PARAMS.at("xi_bottom")
+P_LC = PARAMS.at("generator")
+P_BASE = PARAMS.at("base")
+P_U = PARAMS.at("probe_axis")
+P_V1 = PARAMS.at("lateral_1")
+P_V2 = PARAMS.at("lateral_2")
+P_L = PARAMS.at("length")
+P_RT = PARAMS.at("tip_radius")
+P_RR = PARAMS.at("rod_radius")
+P_LROD = PARAMS.at("rod_length")
+P_PW = PARAMS.at("pawl_width")
+P_PE = PARAMS.at("pawl_energy")
+P_PC = PARAMS.at("pawl_damping")
+P_LTOL = PARAMS.at("latch_tolerance")
+P_LVMAX = PARAMS.at("latch_max_speed")
+P_LTAU = PARAMS.at("latch_closing_time")
+P_KJ = PARAMS.at("joint_stiffness")
+P_CJ = PARAMS.at("joint_damping")
+P_KA = PARAMS.at("axial_stiffness")
+P_CA = PARAMS.at("axial_damping")
+P_SMIN = PARAMS.at("stroke_min")
+P_SMAX = PARAMS.at("stroke_max")
+P_KSTOP = PARAMS.at("stop_stiffness")
+P_KL = PARAMS.at("lateral_stiffness")
+P_CL = PARAMS.at("lateral_damping")
+P_KTH = PARAMS.at("aligning_stiffness")
+P_CTH = PARAMS.at("aligning_damping")
+P_RET = PARAMS.at("retraction")
+P_VR = PARAMS.at("retraction_speed")
+P_RFIN = PARAMS.at("retraction_travel")
+P_RDEL = PARAMS.at("retraction_delay")
+P_ATH = PARAMS.at("aligned_angle")
+P_ALAT = PARAMS.at("aligned_lateral")
+P_AV = PARAMS.at("aligned_speed")
+P_AW = PARAMS.at("aligned_rate")
+P_AHOLD = PARAMS.at("aligned_hold")
+P_ENDF = PARAMS.at("end_on_failure")
+P_ENDA = PARAMS.at("end_on_aligned")
+P_ESC = PARAMS.at("escape_margin")
+P_TMAX = PARAMS.at("capture_timeout")
+P_LAW = PARAMS.at("law")
+NP = PARAMS.size
+
+DISCRETE = Layout("probe_cone.md", [
+    scalar("phase", "-", "phase code (PHASE_NAMES)"),
+    scalar("latched", "-", "1 once the latch holds"),
+    scalar("retracting", "-", "1 while the retraction drives"),
+    scalar("retraction_done", "-", "1 once the retraction has ended"),
+    scalar("contact_ever", "-", "1 after the first contact"),
+    scalar("t_contact", "s", "first contact (-1 before)"),
+    scalar("t_capture", "s", "capture (-1 before)"),
+    scalar("t_cushion", "s", "latch closed: cushioning-aligning begins (-1 before)"),
+    scalar("t_retraction_start", "s"), scalar("t_retraction_end", "s"),
+    scalar("t_aligned", "s"), scalar("t_failed", "s"),
+    scalar("aligned_since", "s", "since when the alignment tolerances hold (-1: they do not)"),
+    scalar("end", "-", "the end code the run reached"),
+    Block("onset_speed", 5, "m/s", "", "onset speeds of the contacts: tip on flange, cone, bore, bottom; rod on rim"),
+    vec3("head_at_capture", "m", "C", "H - S at capture: where the latch jaws hold the head"),
+], size=ND)
+MD_PHASE = DISCRETE.at("phase")
+MD_LATCHED = DISCRETE.at("latched")
+MD_RETRACTING = DISCRETE.at("retracting")
+MD_RETDONE = DISCRETE.at("retraction_done")
+MD_CONTACT_EVER = DISCRETE.at("contact_ever")
+MD_T_CONTACT = DISCRETE.at("t_contact")
+MD_T_CAPTURE = DISCRETE.at("t_capture")
+MD_T_CUSHION = DISCRETE.at("t_cushion")
+MD_T_RET0 = DISCRETE.at("t_retraction_start")
+MD_T_RET1 = DISCRETE.at("t_retraction_end")
+MD_T_ALIGNED = DISCRETE.at("t_aligned")
+MD_T_FAIL = DISCRETE.at("t_failed")
+MD_ALIGN_SINCE = DISCRETE.at("aligned_since")
+MD_END = DISCRETE.at("end")
+MD_V0 = DISCRETE.at("onset_speed")
+MD_HC = DISCRETE.at("head_at_capture")
 MD_TIMES = (MD_T_CONTACT, MD_T_CAPTURE, MD_T_CUSHION, MD_T_RET0, MD_T_RET1, MD_T_ALIGNED, MD_T_FAIL, MD_ALIGN_SINCE)
 
 PHASE_FREE = 0
@@ -163,58 +238,97 @@ PHASE_NAMES = (
     "free", "contact", "captured", "cushioning_aligning", "aligned", "bounced_off", "escaped", "out_of_stroke", "stalled",
 )
 
-# ---- aux layout -----------------------------------------------------------------------------
-X_S = 0
-X_D1 = 1
-X_D2 = 2
-X_LAM = 3
-X_R = 4
+STATES = Layout("probe_cone.aux", [
+    scalar("stroke", "m", "buffer stroke s (compression > 0)"),
+    scalar("lateral_1", "m", "lateral deflection d1"),
+    scalar("lateral_2", "m", "lateral deflection d2"),
+    scalar("latch", "-", "latch closing lam (0 open .. 1 closed)"),
+    scalar("retraction", "m", "retraction travel r"),
+], size=NXM)
+X_S = STATES.at("stroke")
+X_D1 = STATES.at("lateral_1")
+X_D2 = STATES.at("lateral_2")
+X_LAM = STATES.at("latch")
+X_R = STATES.at("retraction")
 
-D_TIP_N = 0
-D_TIP_T = 1
-D_ROD_N = 2
-D_ROD_T = 3
-D_PAWL = 4
-D_JOINT = 5
-D_BUFFER = 6
-D_BEND = 7
-D_LATCH = 8
-D_DRIVE = 9
 DISS_NAMES = (
     "tip_normal", "tip_friction", "rod_normal", "rod_friction", "pawl_damper", "joint_damper",
     "buffer_dampers", "aligning_damper", "latch_closing", "retraction_drive",
 )
+D_TIP_N, D_TIP_T, D_ROD_N, D_ROD_T, D_PAWL, D_JOINT, D_BUFFER, D_BEND, D_LATCH, D_DRIVE = range(len(DISS_NAMES))
 
-# ---- diagnostics in ws[WS_DIAG + i] ---------------------------------------------------------
-G_PEN_TIP = 0
-G_PEN_ROD = 1
-G_FTIP_N = 2
-G_FTIP_T = 3
-G_FROD = 4
-G_FPAWL = 5
-G_FJ = 6
-G_MB = 7
-G_XI = 8
-G_RHO = 9
-G_TH = 10
-G_LAT = 11
-G_VH = 12
-G_WP = 13
-G_VAX = 14
-G_SEG_D = 15  #: [15:19] penetration per tip segment
-G_ROD_D = 19
-G_SEG_DD = 20  #: [20:24] penetration rate per tip segment
-G_ROD_DD = 24
-G_ROD_T = 25  #: rod contact parameter along the capsule (0..1), -1 if none
-G_HS = 26  #: [26:29] H - S in C
-G_BS = 29  #: [29:32] b - S in C (probe base relative to the socket)
-NSEG = 4
+NSEG = 4  #: tip contact segments: flange, cone, bore, bottom
+DIAG = Layout("probe_cone.diag", [
+    scalar("pen_tip", "m", "largest tip penetration (<= 0: none)"),
+    scalar("pen_rod", "m", "rod penetration at the rim (<= 0: none)"),
+    scalar("F_tip_normal", "N"), scalar("F_tip_friction", "N"), scalar("F_rod", "N"),
+    scalar("F_pawl", "N"), scalar("F_joint", "N"), scalar("M_aligning", "N m"),
+    scalar("xi", "m", "tip centre's axial coordinate"), scalar("rho", "m", "tip centre's radial distance"),
+    scalar("axis_angle", "rad"), scalar("lateral", "m", "lateral deflection |d|"),
+    scalar("head_speed", "m/s", "head speed relative to C"), scalar("bending_rate", "rad/s"),
+    scalar("axial_speed", "m/s", "head speed along the cone axis"),
+    Block("pen_segment", NSEG, "m", "", "penetration per tip segment"),
+    scalar("pen_rod_rim", "m"),
+    Block("pen_rate_segment", NSEG, "m/s", "", "penetration rate per tip segment"),
+    scalar("pen_rate_rod", "m/s"),
+    scalar("rod_t", "-", "rod contact parameter along the capsule (0..1), -1 if none"),
+    vec3("head_rel_socket", "m", "C", "H - S"),
+    vec3("base_rel_socket", "m", "C", "b - S (the probe base relative to the socket)"),
+], size=NDIAG)
+G_PEN_TIP = DIAG.at("pen_tip")
+G_PEN_ROD = DIAG.at("pen_rod")
+G_FTIP_N = DIAG.at("F_tip_normal")
+G_FTIP_T = DIAG.at("F_tip_friction")
+G_FROD = DIAG.at("F_rod")
+G_FPAWL = DIAG.at("F_pawl")
+G_FJ = DIAG.at("F_joint")
+G_MB = DIAG.at("M_aligning")
+G_XI = DIAG.at("xi")
+G_RHO = DIAG.at("rho")
+G_TH = DIAG.at("axis_angle")
+G_LAT = DIAG.at("lateral")
+G_VH = DIAG.at("head_speed")
+G_WP = DIAG.at("bending_rate")
+G_VAX = DIAG.at("axial_speed")
+G_SEG_D = DIAG.at("pen_segment")
+G_ROD_D = DIAG.at("pen_rod_rim")
+G_SEG_DD = DIAG.at("pen_rate_segment")
+G_ROD_DD = DIAG.at("pen_rate_rod")
+G_ROD_T = DIAG.at("rod_t")
+G_HS = DIAG.at("head_rel_socket")
+G_BS = DIAG.at("base_rel_socket")
+NG_USED = DIAG.used  #: diagnostics slots written (zeroed first)
 
-TEL_NAMES = (
-    "phase", "tip_penetration", "rod_penetration", "F_tip_normal", "F_tip_friction", "F_rod_normal",
-    "F_pawl", "latch_closure", "buffer_stroke", "retraction", "lateral_deflection", "axis_angle",
-    "F_joint", "tip_xi", "tip_rho", "M_aligning", "probe_base_x", "probe_base_y", "probe_base_z", "tip_speed",
+COLUMNS = (
+    Column("phase", "-", "docking phase code (PHASE_NAMES: free, contact, captured, cushioning_aligning, aligned, ...)"),
+    Column("tip_penetration", "m", "largest penetration of the tip sphere into the cone (0: none)"),
+    Column("rod_penetration", "m", "penetration of the rod at the mouth rim (0: none)"),
+    Column("F_tip_normal", "N", "normal force of the tip contacts"),
+    Column("F_tip_friction", "N", "friction force of the tip contacts"),
+    Column("F_rod_normal", "N", "force of the rod contact (normal and friction)"),
+    Column("F_pawl", "N", "axial force of the latch pawls"),
+    Column("latch_closure", "-", "grip of the closing latch f(lam), 0..1"),
+    Column("buffer_stroke", "m", "buffer stroke s (compression > 0)"),
+    Column("retraction", "m", "retraction travel r"),
+    Column("lateral_deflection", "m", "lateral buffer deflection |d|"),
+    Column("axis_angle", "rad", "angle between the probe and cone axes"),
+    Column("F_joint", "N", "force of the latch's spherical joint"),
+    Column("tip_xi", "m", "tip centre's axial coordinate in the cone (0 at the socket, < 0 towards the mouth)"),
+    Column("tip_rho", "m", "tip centre's distance from the cone axis"),
+    Column("M_aligning", "N m", "torque of the aligning spring-damper"),
+    Column("probe_base_x", "m", "probe base relative to the socket, in C"),
+    Column("probe_base_y", "m", "probe base relative to the socket, in C"),
+    Column("probe_base_z", "m", "probe base relative to the socket, in C"),
+    Column("tip_speed", "m/s", "head speed relative to the cone"),
 )
+TEL_NAMES = tuple(c.name for c in COLUMNS)
+assert len(COLUMNS) <= NTEL and len(DISS_NAMES) <= AUX.block("dissipated").size
+
+
+class ProbeConeParams(NamedTuple):
+    """The probe/cone's compiled constants: ``p`` (NP,), read-only, layout :data:`PARAMS`."""
+
+    p: np.ndarray
 
 
 @njit(cache=True, inline="always")
@@ -282,12 +396,12 @@ def rod_rim_closest(mp, b0, b1, b2, u0, u1, u2):
     Alternating projections from the rod's crossing of the mouth plane (8 rounds). Returns
     (t, P (3), C (3)): the parameter, the rod axis point and the rim point, all in C.
     """
-    ax, ay, az = mp[P_A], mp[P_A + 1], mp[P_A + 2]
+    ax, ay, az = mp[P_AXIS], mp[P_AXIS + 1], mp[P_AXIS + 2]
     xim = mp[P_XIM]
     rm = mp[P_RM]
-    mx = mp[P_S] + xim * ax
-    my = mp[P_S + 1] + xim * ay
-    mz = mp[P_S + 2] + xim * az
+    mx = mp[P_SOCKET] + xim * ax
+    my = mp[P_SOCKET + 1] + xim * ay
+    mz = mp[P_SOCKET + 2] + xim * az
     lr = mp[P_LROD]
     dx, dy, dz = lr * u0, lr * u1, lr * u2
     da = dx * ax + dy * ay + dz * az
@@ -325,8 +439,8 @@ def axis_angle(sn, cs):
     and cs = a . u: atan2(sn, cs), and the ratio the aligning spring's torque needs (1 at 0).
 
     Below sin theta = AXIS_SERIES_MAX (with cs > 0) from the Maclaurin series of asin(s)/s to s^16
-    (the next term is below 6e-19 of the sum there, so the result is atan2's to rounding, about
-    4x cheaper: the aligned probe's case at every RK stage); else from atan2.
+    (the next term is below 6e-19 of the sum there, so the result is atan2's to rounding, and
+    cheaper: the aligned probe's case at every RK stage); else from atan2.
     """
     if sn <= AXIS_SERIES_MAX and cs > 0.0:
         s2 = sn * sn
@@ -356,14 +470,14 @@ def rod_may_touch_rim(mp, b0, b1, b2, u0, u1, u2):
     distance from the mouth plane (linear along the axis: both ends on one side bound it), and
     R_m minus its distance from the cone axis (convex along the axis: the ends bound it).
     """
-    ax, ay, az = mp[P_A], mp[P_A + 1], mp[P_A + 2]
+    ax, ay, az = mp[P_AXIS], mp[P_AXIS + 1], mp[P_AXIS + 2]
     lr = mp[P_LROD]
     reach = mp[P_RR] + BOUND_MARGIN
     lim = mp[P_RM] - reach
     # both ends relative to the mouth centre
-    mx = b0 - mp[P_S] - mp[P_XIM] * ax
-    my = b1 - mp[P_S + 1] - mp[P_XIM] * ay
-    mz = b2 - mp[P_S + 2] - mp[P_XIM] * az
+    mx = b0 - mp[P_SOCKET] - mp[P_XIM] * ax
+    my = b1 - mp[P_SOCKET + 1] - mp[P_XIM] * ay
+    mz = b2 - mp[P_SOCKET + 2] - mp[P_XIM] * az
     nx, ny, nz = mx + lr * u0, my + lr * u1, mz + lr * u2
     xb = mx * ax + my * ay + mz * az
     xe = nx * ax + ny * ay + nz * az
@@ -386,10 +500,10 @@ def probe_cone_terms(mp, md, aux, px, py, pz, R0, R1, R2, R3, R4, R5, R6, R7, R8
 
     (p, R = R_CQ row-major, v, w) as in slots.py's WS_P .. WS_W. Returns (U, F (3), M (3)): the
     stored energy (J) and the wrench on Q in C about Q's origin. Adds d aux/dt into
-    ``da[do:do+NAUX]`` (as probe_cone_core does into out_daux). With ``diag`` it also writes the
-    diagnostics ws[WS_DIAG + G_*]; without, they are not computed (mech_eval does not need them).
+    ``da[do:do+NAUX]``. With ``diag`` it also writes the diagnostics ws[WS_DIAG + G_*] that
+    ``update`` and ``telemetry`` read; without, they are not computed (an RK stage needs none).
     ``do`` and ``diag`` are constants at each call, so numba compiles one version per call site
-    with the unused branches removed. Compiled without reference counting (kernel.py says why).
+    with the unused branches removed. Compiled without reference counting (docs/design.md says why).
     """
     W0 = 0.0
     W1 = 0.0
@@ -398,7 +512,7 @@ def probe_cone_terms(mp, md, aux, px, py, pz, R0, R1, R2, R3, R4, R5, R6, R7, R8
     W4 = 0.0
     W5 = 0.0
     if diag:
-        for i in range(32):
+        for i in range(NG_USED):
             ws[WS_DIAG + i] = 0.0
         ws[WS_DIAG + G_ROD_T] = -1.0
     latched = md[MD_LATCHED] > 0.0
@@ -413,9 +527,9 @@ def probe_cone_terms(mp, md, aux, px, py, pz, R0, R1, R2, R3, R4, R5, R6, R7, R8
     e20 = R0 * mp[P_V2] + R1 * mp[P_V2 + 1] + R2 * mp[P_V2 + 2]
     e21 = R3 * mp[P_V2] + R4 * mp[P_V2 + 1] + R5 * mp[P_V2 + 2]
     e22 = R6 * mp[P_V2] + R7 * mp[P_V2 + 1] + R8 * mp[P_V2 + 2]
-    b0 = px + R0 * mp[P_B] + R1 * mp[P_B + 1] + R2 * mp[P_B + 2]
-    b1 = py + R3 * mp[P_B] + R4 * mp[P_B + 1] + R5 * mp[P_B + 2]
-    b2 = pz + R6 * mp[P_B] + R7 * mp[P_B + 1] + R8 * mp[P_B + 2]
+    b0 = px + R0 * mp[P_BASE] + R1 * mp[P_BASE + 1] + R2 * mp[P_BASE + 2]
+    b1 = py + R3 * mp[P_BASE] + R4 * mp[P_BASE + 1] + R5 * mp[P_BASE + 2]
+    b2 = pz + R6 * mp[P_BASE] + R7 * mp[P_BASE + 1] + R8 * mp[P_BASE + 2]
 
     s_b = aux[X_S]
     d1 = aux[X_D1]
@@ -434,8 +548,8 @@ def probe_cone_terms(mp, md, aux, px, py, pz, R0, R1, R2, R3, R4, R5, R6, R7, R8
     q2 = vz + wx * rh1 - wy * rh0
 
     # tip centre in cone coordinates
-    ax, ay, az = mp[P_A], mp[P_A + 1], mp[P_A + 2]
-    hx, hy, hz = h0 - mp[P_S], h1 - mp[P_S + 1], h2 - mp[P_S + 2]
+    ax, ay, az = mp[P_AXIS], mp[P_AXIS + 1], mp[P_AXIS + 2]
+    hx, hy, hz = h0 - mp[P_SOCKET], h1 - mp[P_SOCKET + 1], h2 - mp[P_SOCKET + 2]
     xi = hx * ax + hy * ay + hz * az
     if diag:
         rdx, rdy, rdz = hx - xi * ax, hy - xi * ay, hz - xi * az
@@ -444,9 +558,9 @@ def probe_cone_terms(mp, md, aux, px, py, pz, R0, R1, R2, R3, R4, R5, R6, R7, R8
         ws[WS_DIAG + G_HS] = hx
         ws[WS_DIAG + G_HS + 1] = hy
         ws[WS_DIAG + G_HS + 2] = hz
-        ws[WS_DIAG + G_BS] = b0 - mp[P_S]
-        ws[WS_DIAG + G_BS + 1] = b1 - mp[P_S + 1]
-        ws[WS_DIAG + G_BS + 2] = b2 - mp[P_S + 2]
+        ws[WS_DIAG + G_BS] = b0 - mp[P_SOCKET]
+        ws[WS_DIAG + G_BS + 1] = b1 - mp[P_SOCKET + 1]
+        ws[WS_DIAG + G_BS + 2] = b2 - mp[P_SOCKET + 2]
 
     energy = 0.0
     rt = mp[P_RT]
@@ -476,7 +590,7 @@ def probe_cone_terms(mp, md, aux, px, py, pz, R0, R1, R2, R3, R4, R5, R6, R7, R8
                     n1 = nxi * ay + nrho * ry
                     n2 = nxi * az + nrho * rz
                     hh = rt - 0.5 * delta
-                    c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10, c11 = CL.point_contact_terms(
+                    c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10, c11 = contact_laws.point_contact_terms(
                         mp, P_LAW, delta, n0, n1, n2, h0 - hh * n0, h1 - hh * n1, h2 - hh * n2,
                         px, py, pz, vx, vy, vz, wx, wy, wz, md[MD_V0 + k],
                     )
@@ -622,7 +736,7 @@ def probe_cone_terms(mp, md, aux, px, py, pz, R0, R1, R2, R3, R4, R5, R6, R7, R8
             if delta > 0.0:
                 n0, n1, n2 = dx / dist, dy / dist, dz / dist
                 hh = 0.5 * delta
-                c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10, c11 = CL.point_contact_terms(
+                c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10, c11 = contact_laws.point_contact_terms(
                     mp, P_LAW, delta, n0, n1, n2, cc0 - hh * n0, cc1 - hh * n1, cc2 - hh * n2,
                     px, py, pz, vx, vy, vz, wx, wy, wz, md[MD_V0 + NSEG],
                 )
@@ -653,30 +767,6 @@ def probe_cone_terms(mp, md, aux, px, py, pz, R0, R1, R2, R3, R4, R5, R6, R7, R8
     return energy, W0, W1, W2, W3, W4, W5
 
 
-@njit(cache=True, _nrt=False)
-def probe_cone_core(mp, md, aux, ws, out_daux):
-    """Wrench on Q into ws[WS_WQ:+6] (in C, about Q's origin), d aux/dt; returns stored energy (J).
-
-    Reads Q's pose and twist relative to C from ws (slots.py) and writes the diagnostics
-    ws[WS_DIAG + G_*] that mech_update and mech_telemetry use (a contact's penetration
-    diagnostic is <= 0 when it is not in contact; its value then carries no meaning).
-    """
-    u, f0, f1, f2, m0, m1, m2 = probe_cone_terms(
-        mp, md, aux, ws[WS_P], ws[WS_P + 1], ws[WS_P + 2],
-        ws[WS_R], ws[WS_R + 1], ws[WS_R + 2], ws[WS_R + 3], ws[WS_R + 4], ws[WS_R + 5],
-        ws[WS_R + 6], ws[WS_R + 7], ws[WS_R + 8],
-        ws[WS_V], ws[WS_V + 1], ws[WS_V + 2], ws[WS_W], ws[WS_W + 1], ws[WS_W + 2],
-        ws, out_daux, 0, True,
-    )
-    ws[WS_WQ] = f0
-    ws[WS_WQ + 1] = f1
-    ws[WS_WQ + 2] = f2
-    ws[WS_WQ + 3] = m0
-    ws[WS_WQ + 4] = m1
-    ws[WS_WQ + 5] = m2
-    return u
-
-
 @njit(cache=True, inline="always")
 def _fail(mp, md, phase, code, t):
     md[MD_PHASE] = phase
@@ -685,9 +775,10 @@ def _fail(mp, md, phase, code, t):
     return code if mp[P_ENDF] > 0.0 else END_NONE
 
 
-@njit(cache=True, inline="always")
-def probe_cone_update(mp, md, aux, ws, t):
-    """Phase logic after an accepted step at time t (ws holds probe_cone_core's diagnostics)."""
+@njit(cache=True, _nrt=False, fastmath=False)
+def update(mp, md, aux, ws, t):
+    """The phase logic after an accepted step at time t, from the diagnostics of that state
+    (left in ws by :func:`wrench` with ``diag``); returns 0 or an END_* code."""
     # md is written only where a value changes: the loop compares md before and after (to
     # re-evaluate the state when it changed), and a load of md right after a store to it waits
     # for the store to leave the store buffer
@@ -770,8 +861,12 @@ def probe_cone_update(mp, md, aux, ws, t):
     return END_NONE
 
 
-@njit(cache=True, inline="always")
-def probe_cone_telemetry(mp, md, aux, ws, out_tel):
+@njit(cache=True, _nrt=False, fastmath=False)
+def telemetry(mp, md, aux, ws, out_tel):
+    """The NTEL telemetry values (:data:`COLUMNS`, unused slots 0) from the diagnostics of an
+    evaluation with ``diag``."""
+    for i in range(NTEL):
+        out_tel[i] = 0.0
     out_tel[0] = md[MD_PHASE]
     out_tel[1] = max(ws[WS_DIAG + G_PEN_TIP], 0.0)
     out_tel[2] = max(ws[WS_DIAG + G_PEN_ROD], 0.0)
@@ -792,3 +887,225 @@ def probe_cone_telemetry(mp, md, aux, ws, out_tel):
     out_tel[17] = ws[WS_DIAG + G_BS + 1]
     out_tel[18] = ws[WS_DIAG + G_BS + 2]
     out_tel[19] = ws[WS_DIAG + G_VH]
+
+
+@njit(cache=True, inline="always")
+def wrench(mp, md, aux, pose, ws, daux, diag):
+    """The probe/cone's wrench on B (mechanism.interface): pose of B in G as tuples in;
+    (U (J), F_B_G (3), M_B_G (3)) out; d aux/dt into daux; with ``diag`` the diagnostics
+    :data:`DIAG` into ws. Inlined into its caller; the kernel itself (:func:`probe_cone_terms`)
+    is compiled once."""
+    p_GB_G, R_GB, v_GB_G, w_GB_G = pose
+    q_on_B = mp[P_ON_B] > 0.0
+    (px, py, pz, r0, r1, r2, r3, r4, r5, r6, r7, r8, vx, vy, vz, wx, wy, wz) = pose_of_q_in_c_tuples(
+        q_on_B, p_GB_G, R_GB, v_GB_G, w_GB_G
+    )
+    for i in range(NAUX):
+        daux[i] = 0.0
+    # diag as a constant at each call: numba compiles one version for each, the unused branches
+    # removed (the stage's version computes no diagnostics)
+    if diag:
+        u, f0, f1, f2, m0, m1, m2 = probe_cone_terms(
+            mp, md, aux, px, py, pz, r0, r1, r2, r3, r4, r5, r6, r7, r8, vx, vy, vz, wx, wy, wz, ws, daux, 0, True
+        )
+    else:
+        u, f0, f1, f2, m0, m1, m2 = probe_cone_terms(
+            mp, md, aux, px, py, pz, r0, r1, r2, r3, r4, r5, r6, r7, r8, vx, vy, vz, wx, wy, wz, ws, daux, 0, False
+        )
+    o0, o1, o2, o3, o4, o5 = wrench_on_b_tuple(q_on_B, R_GB, px, py, pz, f0, f1, f2, m0, m1, m2)
+    return u, (o0, o1, o2), (o3, o4, o5)
+
+
+# ---- set-up (Python) ---------------------------------------------------------------------------
+
+
+def build(spec: ProbeConeMechanism, p_AG_A, R_AG) -> Built:
+    """The compiled constants of a probe/cone spec; ``p_AG_A``, ``R_AG`` locate G on A."""
+    to_G, dir_G = frame_maps(p_AG_A, R_AG)
+    c, p, la, bu, re, al = spec.cone, spec.probe, spec.latch, spec.buffer, spec.retraction, spec.alignment
+    mp = np.zeros(NP)
+    on_b = spec.probe_on == "passive"
+    mp[P_ON_B] = 1.0 if on_b else 0.0
+    a = unit_vector(c.axis, "mechanism.cone.axis")
+    u = unit_vector(p.axis, "mechanism.probe.axis")
+    if on_b:  # cone on A (-> G), probe on B
+        S, a = to_G(c.socket), dir_G(a)
+        b, u = np.asarray(p.base, float), u
+    else:  # cone on B, probe on A (-> G)
+        S = np.asarray(c.socket, float)
+        b, u = to_G(p.base), dir_G(u)
+    e1 = normal_to(a)
+    v1 = normal_to(u)
+    v2 = np.cross(u, v1)
+    th = math.radians(c.half_angle_deg)
+    rb = c.bore_radius
+    hc = (c.mouth_radius - rb) / math.tan(th)  # axial length of the conical part
+    xit = -c.bore_depth
+    xim = xit - hc
+    mp[PARAMS.span("socket")] = S
+    mp[PARAMS.span("cone_axis")] = a
+    mp[PARAMS.span("radial")] = e1
+    mp[P_COS] = math.cos(th)
+    mp[P_SIN] = math.sin(th)
+    mp[P_RM] = c.mouth_radius
+    mp[P_XIM] = xim
+    mp[P_RF] = c.mouth_radius + c.flange_width
+    mp[P_XIT] = xit
+    mp[P_RB] = rb
+    mp[P_XIB] = p.tip_radius + c.bottom_gap
+    mp[P_LC] = hc / math.cos(th)
+    mp[PARAMS.span("base")] = b
+    mp[PARAMS.span("probe_axis")] = u
+    mp[PARAMS.span("lateral_1")] = v1
+    mp[PARAMS.span("lateral_2")] = v2
+    mp[P_L] = p.length
+    mp[P_RT] = p.tip_radius
+    mp[P_RR] = p.rod_radius
+    mp[P_LROD] = p.length - math.sqrt(p.tip_radius**2 - p.rod_radius**2)
+    mp[P_PW] = la.pawl_width
+    mp[P_PE] = la.pawl_energy
+    mp[P_PC] = la.pawl_damping
+    mp[P_LTOL] = la.radial_tolerance
+    mp[P_LVMAX] = la.max_speed
+    mp[P_LTAU] = la.closing_time
+    mp[P_KJ] = la.joint_stiffness
+    mp[P_CJ] = la.joint_damping
+    mp[P_KA] = bu.axial_stiffness
+    mp[P_CA] = bu.axial_damping
+    mp[P_SMIN] = bu.stroke_min
+    mp[P_SMAX] = bu.stroke_max
+    mp[P_KSTOP] = bu.stop_stiffness
+    mp[P_KL] = bu.lateral_stiffness
+    mp[P_CL] = bu.lateral_damping
+    mp[P_KTH] = bu.aligning_stiffness
+    mp[P_CTH] = bu.aligning_damping
+    mp[P_RET] = 1.0 if re.enabled else 0.0
+    mp[P_VR] = re.speed
+    mp[P_RFIN] = re.travel
+    mp[P_RDEL] = re.delay
+    mp[P_ATH] = al.angle_tolerance
+    mp[P_ALAT] = al.lateral_tolerance
+    mp[P_AV] = al.speed_tolerance
+    mp[P_AW] = al.rate_tolerance
+    mp[P_AHOLD] = al.hold_time
+    mp[P_ENDF] = 1.0 if spec.end_on_failure else 0.0
+    mp[P_ENDA] = 1.0 if spec.end_on_aligned else 0.0
+    mp[P_ESC] = spec.escape_margin
+    mp[P_TMAX] = spec.capture_timeout
+    mp[PARAMS.span("law")] = contact_laws.law_block_of(spec.contact)
+    md0 = np.zeros(ND)
+    for i in MD_TIMES:
+        md0[i] = -1.0
+    info = {
+        "xi_mouth": xim,
+        "xi_throat": xit,
+        "xi_bottom": mp[P_XIB],
+        "cone_depth": -xim,
+        "law_block": mp[PARAMS.span("law")].copy(),
+    }
+    mp.setflags(write=False)
+    return Built(ProbeConeParams(mp), md0, np.zeros(NAUX), info)
+
+
+def _terms_with_diagnostics(args):
+    """:func:`probe_cone_terms` compiled for ``args`` followed by the constants ``do = 0`` and
+    ``diag = True``: the version a loop's step compiles for its diagnostics (its last two
+    arguments typed as those constants), so that the first-touch search shares it rather than
+    compiling a third version for run-time values."""
+    sig = tuple(typeof(a) for a in args) + (types.literal(0), types.literal(True))
+    probe_cone_terms.compile(sig)
+    return probe_cone_terms.get_overload(sig)
+
+
+def _touch_quantity(built: Built, p_GB_G, R_GB) -> float:
+    """Largest signed penetration (m) of any probe/cone contact at this pose, at rest (< 0: apart).
+
+    The latch pawls count as a contact: the tip centre's axial distance into their zone.
+    """
+    mp = built.params.p
+    R = [float(v) for v in np.asarray(R_GB, float).ravel()]
+    p = [float(v) for v in p_GB_G]
+    if mp[P_ON_B] > 0.0:
+        pose = p + R
+    else:  # the probe on A: its pose relative to the cone on B
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+        px, py, pz = p
+        pose = [-(r00 * px + r10 * py + r20 * pz), -(r01 * px + r11 * py + r21 * pz), -(r02 * px + r12 * py + r22 * pz),
+                r00, r10, r20, r01, r11, r21, r02, r12, r22]
+    ws = np.zeros(NWS_MECH)
+    args = (mp, built.md0.copy(), built.aux0.copy(), *pose, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, ws, np.zeros(NAUX))
+    _terms_with_diagnostics(args)(*args, 0, True)
+    pawl = ws[WS_DIAG + G_XI] + mp[P_PW]
+    return max(ws[WS_DIAG + G_PEN_TIP], ws[WS_DIAG + G_PEN_ROD], pawl)
+
+
+def touch(built: Built, relative, R_GB: np.ndarray, lateral) -> np.ndarray:
+    """p_GB_G at the first touch for the relative initial conditions (docs/mechanism.md): the
+    tip-sphere centre offset from the cone axis by ``relative.lateral_offset``, B advanced along
+    the cone axis until some contact (tip, rod or latch pawls) begins, found by bisection on the
+    kernel's own contact geometry. ``lateral(a_G, yz, path)`` gives the offset vector."""
+    mp = built.params.p
+    on_b = mp[P_ON_B] > 0.0
+    S_C = mp[PARAMS.span("socket")]
+    a_C = mp[PARAMS.span("cone_axis")]
+    tip_Q = mp[PARAMS.span("base")] + mp[P_L] * mp[PARAMS.span("probe_axis")]
+    a_G = a_C if on_b else R_GB @ a_C
+    d_perp = lateral(a_G, relative.lateral_offset, "mechanism.cone.axis")
+
+    def pose(xi):
+        if on_b:  # tip = p + R tip_B = S + xi a + d
+            return S_C + xi * a_G + d_perp - R_GB @ tip_Q
+        S_G = tip_Q - xi * a_G - d_perp  # the tip is fixed in G, the cone moves with B
+        return S_G - R_GB @ S_C
+
+    step = 0.25 * mp[P_RT]
+    xi = mp[P_XIM] - mp[P_RT] - 0.05
+    if _touch_quantity(built, pose(xi), R_GB) > 0.0:
+        raise ValueError("initial.relative: the probe already touches the cone in front of its mouth")
+    xi_end = mp[P_XIB] + mp[P_RT]
+    while True:
+        if xi > xi_end:
+            raise ValueError("initial.relative: the probe never touches the cone along the approach")
+        if _touch_quantity(built, pose(xi + step), R_GB) > 0.0:
+            break
+        xi += step
+    lo, hi = xi, xi + step
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if _touch_quantity(built, pose(mid), R_GB) > 0.0:
+            hi = mid
+        else:
+            lo = mid
+    return pose(lo)
+
+
+TYPE = MechanismType(
+    code=CODE,
+    name="probe_cone",
+    spec=ProbeConeMechanism,
+    params=ProbeConeParams,
+    build=build,
+    wrench=wrench,
+    update=update,
+    telemetry=telemetry,
+    dissipation=DISS_NAMES,
+    columns=COLUMNS,
+    phases=PHASE_NAMES,
+    captured_phases=("captured", "cushioning_aligning", "aligned"),
+    failure_phases=("bounced_off", "escaped", "out_of_stroke", "stalled"),
+    phase_slot=MD_PHASE,
+    event_slots={
+        "contact": MD_T_CONTACT,
+        "captured": MD_T_CAPTURE,
+        "cushioning_aligning": MD_T_CUSHION,
+        "retraction_start": MD_T_RET0,
+        "retraction_end": MD_T_RET1,
+        "aligned": MD_T_ALIGNED,
+        "failed": MD_T_FAIL,
+    },
+    end_reasons=dict(END_NAMES),
+    failures=END_FAILURES,
+    touch=touch,
+    extrema=("buffer_stroke",),
+    doc="probe/cone with capture latch, cushioning buffer and retraction",
+)

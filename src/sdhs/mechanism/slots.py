@@ -1,12 +1,25 @@
-"""Array sizes, scratch regions and end codes shared by every mechanism kernel.
+"""The arrays every mechanism type shares: their sizes, the scratch regions and the end codes.
 
-The run loop reads the sizes from :mod:`sdhs.mechanism.kernel` (which re-exports them).
-Compiled kernels bake these numbers in when they are compiled; the kernel cache is kept per
-digest of the kernel sources, this module included (sdhs._kernel_cache), so a change here
-compiles them again.
+A mechanism's arrays have fixed sizes whatever its type, so that every loop's state vector,
+telemetry row and datagrams keep one layout; a type uses the first slots of each and names them
+(its module's layouts, :mod:`sdhs.mechanism.types`):
+
+* ``aux`` (:data:`NAUX`): the continuous states integrated with the bodies: :data:`NXM` of the
+  type's own, then :data:`NDISS` energy accumulators (J), the energy each element has taken out
+  of the bodies and springs (>= 0 for dampers and friction; negative for drives that put energy
+  in, such as a latch closing or a retraction);
+* ``md`` (:data:`ND`): the discrete state (flags, phase, event times), changed only by the
+  type's ``update`` between steps;
+* the telemetry values (:data:`NTEL`) a type adds to every row;
+* ``ws`` (:data:`NWS`): scratch, regions in :data:`SCRATCH`.
+
+Compiled kernels bake these numbers in; the kernel cache is kept per digest of the kernel sources
+(sdhs._kernel_cache), so a change here compiles them again.
 """
 
 from __future__ import annotations
+
+from sdhs.layout import Block, Layout
 
 NXM = 8  #: continuous mechanism states in aux
 NDISS = 12  #: dissipation accumulators in aux (J)
@@ -15,18 +28,37 @@ ND = 32  #: discrete state slots
 NTEL = 20  #: mechanism telemetry columns
 NWS = 128  #: scratch length
 
-# ---- scratch regions of ws used by the dispatch (kernel.py) and the type kernels
-WS_P = 0  #: [0:3]  position of Q's origin in C
-WS_R = 3  #: [3:12] R_CQ, row-major
-WS_V = 12  #: [12:15] velocity of Q's origin relative to C, in C
-WS_W = 15  #: [15:18] angular velocity of Q relative to C, in C
-WS_WQ = 18  #: [18:24] wrench on Q: force, moment about Q's origin, in C
-WS_RES = 24  #: [24:36] one contact's result (contact_laws.point_contact)
-WS_TMP = 36  #: [36:64] free for the type kernels
-WS_DIAG = 64  #: [64:100] diagnostics written by eval, read by update and telemetry
-WS_DAUX = 100  #: [100:100+NAUX] d aux/dt sink when telemetry/update re-run eval
+AUX = Layout("mechanism.aux", [
+    Block("states", NXM, "-", "", "the type's own continuous states (its module names them)"),
+    Block("dissipated", NDISS, "J", "", "energy each element has taken out of the bodies and springs"),
+])
 
-# ---- end codes returned by mech_update (0 = go on)
+#: Scratch regions: Q's pose relative to C where a type kernel reads it from ws (plane contact),
+#: the wrench on Q, one contact's result, free room, the diagnostics that ``update`` and
+#: ``telemetry`` read after an evaluation with diagnostics, and a sink for d aux/dt.
+SCRATCH = Layout("mechanism.ws", [
+    Block("p", 3, "m", "C", "position of Q's origin in C"),
+    Block("R", 9, "-", "C", "R_CQ, row-major"),
+    Block("v", 3, "m/s", "C", "velocity of Q's origin relative to C"),
+    Block("w", 3, "rad/s", "C", "angular velocity of Q relative to C"),
+    Block("wrench_Q", 6, "N, N m", "C", "wrench on Q: force, moment about Q's origin"),
+    Block("contact", 12, "-", "", "one contact's result (contact_laws.point_contact)"),
+    Block("tmp", 28, "-", "", "free for the type kernels"),
+    Block("diag", 36, "-", "", "diagnostics written by an evaluation with diagnostics"),
+    Block("daux", NAUX, "-", "", "d aux/dt sink"),
+], size=NWS)
+WS_P = SCRATCH.at("p")
+WS_R = SCRATCH.at("R")
+WS_V = SCRATCH.at("v")
+WS_W = SCRATCH.at("w")
+WS_WQ = SCRATCH.at("wrench_Q")
+WS_RES = SCRATCH.at("contact")
+WS_TMP = SCRATCH.at("tmp")
+WS_DIAG = SCRATCH.at("diag")
+WS_DAUX = SCRATCH.at("daux")
+NDIAG = SCRATCH.block("diag").size
+
+# ---- end codes returned by a type's update (0 = go on)
 END_NONE = 0
 END_ALIGNED = 1  #: the docking reached the aligned state (only if the scenario asks to stop there)
 END_BOUNCED_OFF = 2  #: the probe backed out of the cone through its mouth without capture
@@ -42,5 +74,3 @@ END_NAMES = {
     END_NO_CAPTURE: "no capture within the capture timeout",
 }
 END_FAILURES = frozenset({END_BOUNCED_OFF, END_ESCAPED, END_OUT_OF_STROKE, END_NO_CAPTURE})
-
-assert WS_DAUX + NAUX <= NWS

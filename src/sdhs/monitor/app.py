@@ -31,7 +31,7 @@ from starlette.routing import Mount, Route, WebSocketRoute
 from starlette.staticfiles import StaticFiles
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
-from sdhs.monitor import columns as C
+from sdhs.monitor import columns as monitor_columns
 
 STATIC_DIR = Path(__file__).with_name("static")
 PUSH_HZ = 20.0  #: live updates per second and client
@@ -135,7 +135,7 @@ def create_app(live_state=None, replay=None, speed: float = 1.0, allowed_hosts: 
         if live_state is not None:
             st = live_state.status()
             st["clients"] = [dict(c) for c in clients.values()]
-            return JSONResponse(C.json_safe(st))
+            return JSONResponse(monitor_columns.json_safe(st))
         return JSONResponse({"mode": "replay", "rows": replay.rows, "rows_total": replay.rows_total, "columns": len(replay.columns)})
 
     async def replay_meta_json(request):
@@ -206,4 +206,4 @@ def _dumps(msg: dict) -> str:
     try:
         return json.dumps(msg, allow_nan=False, separators=(",", ":"))
     except ValueError:
-        return json.dumps(C.json_safe(msg), allow_nan=False, separators=(",", ":"))
+        return json.dumps(monitor_columns.json_safe(msg), allow_nan=False, separators=(",", ":"))

@@ -13,7 +13,8 @@ from __future__ import annotations
 import math
 import re
 
-from sdhs.units.health import LINK_COUNTERS
+from sdhs.mechanism.types import captured_phases_of, failure_phases_of, phase_names_of
+from sdhs.net.sequence import LINK_COUNTERS
 
 SOURCE_NAMES = {0: "results", 1: "dcu", 2: "scu", 3: "rig", 4: "supervisor"}
 
@@ -28,7 +29,7 @@ PLATE_POSITION = ("p_GP_G_x", "p_GP_G_y", "p_GP_G_z")  #: m, eq. 14 (with Phi th
 LEG_CMD = tuple(f"leg_cmd_{i}" for i in range(6))  #: m, commanded leg lengths (SCU -> platform)
 LEG_ACT = tuple(f"leg_act_{i}" for i in range(6))  #: m, actual leg lengths (platform status)
 
-PHASE = "phase"  #: docking phase code (probe/cone: sdhs.mechanism.probe_cone.PHASE_NAMES)
+PHASE = "phase"  #: docking phase code (its names: the mechanism type's, sdhs.mechanism.types)
 CAPTURED = "captured"  #: 1 once the capture latch holds
 LATCH = "latch_closure"  #: latch closing, 0..1
 DCU_STATE = "dcu_state"  #: 0 tracking, 1 frozen, 2 done (docs/protocols/links.md)
@@ -46,11 +47,10 @@ TIMING = {
 _UNIT_TO_US = {"_ns": 1e-3, "_us": 1.0, "_ms": 1e3, "_s": 1e6}
 
 #: per-link counters published as link_<name>_<counter> (sdhs.net.sequence.SequenceTracker):
-#: LINK_COUNTERS, as the units name them (sdhs.units.health)
+#: LINK_COUNTERS, as the units name them (sdhs.net.sequence)
 _LINK_RE = re.compile(r"^link_([A-Za-z0-9]+(?:_[A-Za-z0-9]+)*?)_(" + "|".join(LINK_COUNTERS) + r")$")
 
 DCU_STATE_NAMES = ("tracking", "frozen", "done")
-CAPTURED_PHASES = ("captured", "cushioning_aligning", "aligned")
 
 #: the columns drawn as time series (sent as decimated history); everything else is shown as
 #: its latest value only
@@ -82,22 +82,33 @@ def link_column(name: str) -> tuple[str, str] | None:
 
 
 def phase_names(meta: dict | None = None) -> tuple[str, ...]:
-    """Names of the docking phase codes: ``meta["phase_names"]`` if given, else the probe/cone's."""
+    """Names of the docking phase codes: ``meta["phase_names"]`` if given, else those of the
+    mechanism type ``meta["mechanism"]`` names (sdhs.mechanism.types), else none."""
     names = (meta or {}).get("phase_names")
     if isinstance(names, (list, tuple)) and all(isinstance(n, str) for n in names):
         return tuple(names)
-    from sdhs.mechanism.probe_cone import PHASE_NAMES
+    return phase_names_of((meta or {}).get("mechanism"))
 
-    return tuple(PHASE_NAMES)
+
+def captured_phases(meta: dict | None = None) -> tuple[str, ...]:
+    """The phases in which the mechanism (``meta["mechanism"]``) holds the bodies together."""
+    return captured_phases_of((meta or {}).get("mechanism"))
+
+
+def failure_phases(meta: dict | None = None) -> tuple[str, ...]:
+    """The phases a failed docking of the mechanism (``meta["mechanism"]``) ends in."""
+    return failure_phases_of((meta or {}).get("mechanism"))
 
 
 def platform_state_names() -> tuple[str, ...]:
+    """The platform states' names, indexed by state code (sdhs.net.packets.PlatformState)."""
     from sdhs.net.packets import PlatformState
 
     return tuple(PlatformState.NAMES)
 
 
 def fault_bit_names() -> dict[int, str]:
+    """The platform's fault bits: bit value -> name (sdhs.net.packets.FaultBits)."""
     from sdhs.net.packets import FaultBits
 
     return dict(FaultBits.NAMES)

@@ -26,7 +26,7 @@ import time
 
 import numpy as np
 
-from sdhs.monitor import columns as C
+from sdhs.monitor import columns as monitor_columns
 
 HISTORY_PERIOD_S = 0.01  #: one chart row per source every 10 ms of the publisher's clock (100 Hz)
 HISTORY_CAPACITY = 6000  #: rows per source (60 s at 100 Hz)
@@ -40,7 +40,7 @@ class _Source:
 
     def __init__(self, source: int, capacity: int):
         self.source = source
-        self.name = C.SOURCE_NAMES.get(source, f"source {source}")
+        self.name = monitor_columns.SOURCE_NAMES.get(source, f"source {source}")
         self.columns: list[str] | None = None
         self.columns_ref = None
         self.col_index: dict[str, int] = {}
@@ -74,9 +74,9 @@ class _Source:
         self.col_index = {c: i for i, c in enumerate(self.columns)}
         self.meta = dict(meta or {})
         self.version += 1
-        self.chart_names = [c for c in self.columns if c in C.CHART_COLUMNS]
+        self.chart_names = [c for c in self.columns if c in monitor_columns.CHART_COLUMNS]
         self.chart_idx = [self.col_index[c] for c in self.chart_names]
-        self.time_idx = self.columns.index(C.TIME) if C.TIME in self.columns else None
+        self.time_idx = self.columns.index(monitor_columns.TIME) if monitor_columns.TIME in self.columns else None
         self.ring_v = np.zeros((self.capacity, len(self.chart_idx)))
         self.ring_n = 0
         self.last_kept_ns = -(1 << 62)
@@ -185,10 +185,10 @@ class LiveState:
                 t_fallback = s.sim_time(s.latest, s.latest_t_send_ns)
             if t_fallback is None:
                 t_fallback = (recv_ns - self.t0_ns) * 1e-9
-            entry = {"n": self.event_n, "source": C.SOURCE_NAMES.get(source, str(source)), "severity": int(severity), "payload": payload}
+            entry = {"n": self.event_n, "source": monitor_columns.SOURCE_NAMES.get(source, str(source)), "severity": int(severity), "payload": payload}
             self.events.append(entry)
             self.event_n += 1
-            fault = C.fault_from_event(payload, source, severity, t_fallback)
+            fault = monitor_columns.fault_from_event(payload, source, severity, t_fallback)
             if fault is not None:
                 fault["n"] = self.fault_n
                 self.faults.append(fault)
@@ -215,7 +215,7 @@ class LiveState:
     def _platform_view(self, signals):
         from sdhs.monitor.platform_view import PlatformView
 
-        src = signals.get(C.PLATE_POSITION[0])
+        src = signals.get(monitor_columns.PLATE_POSITION[0])
         meta = self.sources[src].meta if src is not None else {}
         key = (src, id(meta))
         if self._view is None or self._view_key != key:
@@ -226,7 +226,7 @@ class LiveState:
     def _hello_locked(self) -> dict:
         signals = self._signals()
         metas = [self.sources[s].meta for s in sorted(self.sources)]
-        phase_src = signals.get(C.PHASE)
+        phase_src = signals.get(monitor_columns.PHASE)
         return {
             "type": "hello",
             "mode": "live",
@@ -236,10 +236,12 @@ class LiveState:
                 for src, s in sorted(self.sources.items())
             },
             "signals": {k: str(v) for k, v in signals.items()},
-            "stroke": C.leg_stroke_limits(*metas, self.scenario or {}),
-            "phase_names": list(C.phase_names(self.sources[phase_src].meta if phase_src is not None else None)),
-            "platform_state_names": list(C.platform_state_names()),
-            "fault_bits": {str(k): v for k, v in C.fault_bit_names().items()},
+            "stroke": monitor_columns.leg_stroke_limits(*metas, self.scenario or {}),
+            "phase_names": list(monitor_columns.phase_names(self.sources[phase_src].meta if phase_src is not None else None)),
+            "captured_phases": list(monitor_columns.captured_phases(self.sources[phase_src].meta if phase_src is not None else None)),
+            "failure_phases": list(monitor_columns.failure_phases(self.sources[phase_src].meta if phase_src is not None else None)),
+            "platform_state_names": list(monitor_columns.platform_state_names()),
+            "fault_bits": {str(k): v for k, v in monitor_columns.fault_bit_names().items()},
             "platform": self._platform_view(signals).static(),
         }
 
@@ -267,8 +269,8 @@ class LiveState:
                     tv = s.ring_t[idx]
                     block = s.ring_v[idx]
                     series[key] = {
-                        "t": C.finite_or_none(tv.tolist()),
-                        "cols": {name: C.finite_or_none(block[:, j].tolist()) for j, name in enumerate(s.chart_names)},
+                        "t": monitor_columns.finite_or_none(tv.tolist()),
+                        "cols": {name: monitor_columns.finite_or_none(block[:, j].tolist()) for j, name in enumerate(s.chart_names)},
                     }
                 cursor["rows"][src] = (s.version, s.ring_n)
                 tr = self.trackers.get(src)
@@ -284,7 +286,7 @@ class LiveState:
                     "link": tr.as_dict() if tr is not None else None,
                 }
                 if s.latest is not None:
-                    latest[key] = C.finite_or_none(s.latest)
+                    latest[key] = monitor_columns.finite_or_none(s.latest)
             values = {}
             for name, src in signals.items():
                 s = self.sources[src]
@@ -297,8 +299,8 @@ class LiveState:
             cursor["event"] = self.event_n
             view = self._platform_view(signals)
         pose = None
-        p = [values.get(c) for c in C.PLATE_POSITION]
-        phi = [values.get(c) for c in C.CARDAN]
+        p = [values.get(c) for c in monitor_columns.PLATE_POSITION]
+        phi = [values.get(c) for c in monitor_columns.CARDAN]
         if all(v is not None for v in p + phi):
             pose = view.pose(p, phi)
         out.append(
@@ -382,6 +384,7 @@ class StreamReader:
                 time.sleep(0.05)
 
     def stop(self, timeout_s: float = 2.0) -> None:
+        """Stop the reader thread (waiting at most ``timeout_s``, s) and close the subscriber."""
         self._stop.set()
         self._thread.join(timeout_s)
         self.sub.close()

@@ -25,6 +25,9 @@ class PlatformView:
 
     @classmethod
     def from_documents(cls, meta: dict | None = None, scenario: dict | None = None) -> "PlatformView":
+        """The view of the first usable layout: the schema meta's ``platform_geometry``, else the
+        resolved scenario's ``platform.layout`` (explicit, or symmetric at its ``home_height``),
+        else the paper-sized default platform. A malformed layout is skipped, not raised."""
         geo = (meta or {}).get("platform_geometry")
         if isinstance(geo, dict):
             try:
@@ -46,12 +49,12 @@ class PlatformView:
 
     def plate_joints_G(self, p_GP_G, phi) -> np.ndarray | None:
         """Plate joint centres in G (6, 3) for plate position ``p_GP_G`` (3,) m and ``phi`` (3,) rad."""
-        from sdhs.math.rotations import cardan_to_R_new
+        from sdhs.math.rotations import R_from_cardan
 
         vals = [*p_GP_G, *phi]
         if len(vals) != 6 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in vals):
             return None
-        R_GP = cardan_to_R_new(phi)
+        R_GP = R_from_cardan(phi)
         return np.asarray(p_GP_G, dtype=np.float64) + self.plate_P @ R_GP.T
 
     def pose(self, p_GP_G, phi) -> dict | None:
@@ -59,9 +62,9 @@ class PlatformView:
         joints = self.plate_joints_G(p_GP_G, phi)
         if joints is None:
             return None
-        from sdhs.math.rotations import cardan_to_R_new
+        from sdhs.math.rotations import R_from_cardan
 
-        x_P_in_G = cardan_to_R_new(phi)[:, 0]
+        x_P_in_G = R_from_cardan(phi)[:, 0]
         p = np.asarray(p_GP_G, dtype=np.float64)
         return {
             "plate_G": joints.tolist(),
@@ -74,15 +77,15 @@ class PlatformView:
 
 
 def _symmetric(layout: dict, home_height):
-    from sdhs.platform import model as M
+    from sdhs.platform import model as stewart_model
     from sdhs.platform.geometry import symmetric_geometry
 
     return symmetric_geometry(
-        float(layout.get("base_radius", M.PAPER_BASE_RADIUS)),
-        float(layout.get("plate_radius", M.PAPER_PLATE_RADIUS)),
-        float(layout.get("base_pair_angle_deg", M.PAPER_BASE_PAIR_ANGLE_DEG)),
-        float(layout.get("plate_pair_angle_deg", M.PAPER_PLATE_PAIR_ANGLE_DEG)),
-        float(home_height if home_height is not None else M.PAPER_HOME_HEIGHT),
-        plate_joint_depth=float(layout.get("plate_joint_depth", M.PAPER_PLATE_JOINT_DEPTH)),
-        base_joint_height=float(layout.get("base_joint_height", M.PAPER_BASE_JOINT_HEIGHT)),
+        float(layout.get("base_radius", stewart_model.PAPER_BASE_RADIUS)),
+        float(layout.get("plate_radius", stewart_model.PAPER_PLATE_RADIUS)),
+        float(layout.get("base_pair_angle_deg", stewart_model.PAPER_BASE_PAIR_ANGLE_DEG)),
+        float(layout.get("plate_pair_angle_deg", stewart_model.PAPER_PLATE_PAIR_ANGLE_DEG)),
+        float(home_height if home_height is not None else stewart_model.PAPER_HOME_HEIGHT),
+        plate_joint_depth=float(layout.get("plate_joint_depth", stewart_model.PAPER_PLATE_JOINT_DEPTH)),
+        base_joint_height=float(layout.get("base_joint_height", stewart_model.PAPER_BASE_JOINT_HEIGHT)),
     )

@@ -11,14 +11,14 @@ rows that are sent are the recorded rows themselves (no averaging), the last one
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from sdhs.monitor import columns as C
+from sdhs.monitor import columns as monitor_columns
+from sdhs.telemetry.results import TELEMETRY_FILE, read_documents
 
 MAX_CELLS = 3_000_000  #: numbers sent to the page at most (24 MB as float64)
 VIEW_PREFIX = "_view_"  #: derived columns for the 3D view (plate joints in G), not telemetry
@@ -43,11 +43,16 @@ class ReplayData:
         return int(self.data.shape[1])
 
     def meta_json(self, speed: float) -> dict:
+        """The ``/replay/meta.json`` document (JSON-safe): columns, row counts and stride, time
+        span (s), replay ``speed``, summary, faults, link statistics, leg stroke limits, the
+        mechanism's phases (all, captured, failure), the platform states and fault bits, the 3D
+        view's base joints."""
         from sdhs.monitor.platform_view import PlatformView
 
         view = PlatformView.from_documents(self.table_meta, self.scenario)
-        t = self.data[self.columns.index(C.TIME)]
-        return C.json_safe(
+        mech = {"mechanism": self.table_meta.get("mechanism") or ((self.scenario or {}).get("mechanism") or {}).get("type")}
+        t = self.data[self.columns.index(monitor_columns.TIME)]
+        return monitor_columns.json_safe(
             {
                 "type": "hello",
                 "mode": "replay",
@@ -62,11 +67,13 @@ class ReplayData:
                 "speed": speed,
                 "summary": self.summary,
                 "faults": self.faults,
-                "links": C.links_from_summary(self.summary),
-                "stroke": C.leg_stroke_limits(self.table_meta, self.summary, self.scenario or {}),
-                "phase_names": list(C.phase_names(self.table_meta)),
-                "platform_state_names": list(C.platform_state_names()),
-                "fault_bits": {str(k): v for k, v in C.fault_bit_names().items()},
+                "links": monitor_columns.links_from_summary(self.summary),
+                "stroke": monitor_columns.leg_stroke_limits(self.table_meta, self.summary, self.scenario or {}),
+                "phase_names": list(monitor_columns.phase_names({**self.table_meta, **mech})),
+                "captured_phases": list(monitor_columns.captured_phases({**self.table_meta, **mech})),
+                "failure_phases": list(monitor_columns.failure_phases({**self.table_meta, **mech})),
+                "platform_state_names": list(monitor_columns.platform_state_names()),
+                "fault_bits": {str(k): v for k, v in monitor_columns.fault_bit_names().items()},
                 "platform": view.static(),
                 "sources": {"0": {"name": "results", "columns": [c for c in self.columns if not c.startswith(VIEW_PREFIX)], "meta": self.table_meta}},
             }
@@ -75,29 +82,6 @@ class ReplayData:
     def payload(self) -> bytes:
         """The rows as little-endian float64, column after column (NaN where not finite)."""
         return np.ascontiguousarray(self.data, dtype="<f8").tobytes()
-
-
-def _read_documents(run_dir: Path):
-    summary_path = run_dir / "summary.json"
-    summary = {}
-    if summary_path.is_file():
-        try:
-            summary = json.loads(summary_path.read_text())
-        except ValueError as e:
-            raise ValueError(f"run_dir: {summary_path} is not JSON ({e})") from None
-        if not isinstance(summary, dict):
-            raise ValueError(f"run_dir: {summary_path} is not a JSON object")
-    scenario = None
-    scen_path = run_dir / "scenario.yaml"
-    if scen_path.is_file():
-        import yaml
-
-        try:
-            loaded = yaml.safe_load(scen_path.read_text())
-            scenario = loaded if isinstance(loaded, dict) else None
-        except yaml.YAMLError:
-            scenario = None
-    return summary, scenario
 
 
 def load_results(run_dir, max_cells: int = MAX_CELLS) -> ReplayData:
@@ -109,7 +93,7 @@ def load_results(run_dir, max_cells: int = MAX_CELLS) -> ReplayData:
     import pyarrow.parquet as pq
 
     run_dir = Path(run_dir)
-    path = run_dir / "telemetry.parquet"
+    path = run_dir / TELEMETRY_FILE
     if not run_dir.is_dir():
         raise ValueError(f"run_dir: {run_dir} is not a folder")
     if not path.is_file():
@@ -118,7 +102,7 @@ def load_results(run_dir, max_cells: int = MAX_CELLS) -> ReplayData:
         table = pq.read_table(path)
     except (pa.ArrowException, OSError) as e:
         raise ValueError(f"run_dir: {path} is not readable Parquet ({e})") from None
-    summary, scenario = _read_documents(run_dir)
+    summary, scenario = read_documents(run_dir)
     table_meta = {}
     for k, v in (table.schema.metadata or {}).items():
         key = k.decode(errors="replace").removeprefix("sdhs.")
@@ -135,9 +119,9 @@ def load_results(run_dir, max_cells: int = MAX_CELLS) -> ReplayData:
         names.append(name)
         arrays.append(col.to_numpy(zero_copy_only=False).astype(np.float64))
     n = table.num_rows
-    if C.TIME not in names:
+    if monitor_columns.TIME not in names:
         step = float(summary.get("step_s", 1.0)) * float((scenario or {}).get("run", {}).get("record_every", 1) or 1)
-        names.insert(0, C.TIME)
+        names.insert(0, monitor_columns.TIME)
         arrays.insert(0, np.arange(n) * step)
     if n == 0:
         raise ValueError(f"run_dir: {path} has no rows")
@@ -162,19 +146,19 @@ def load_results(run_dir, max_cells: int = MAX_CELLS) -> ReplayData:
         summary=summary,
         scenario=scenario,
         table_meta=table_meta,
-        faults=C.faults_from_summary(summary),
+        faults=monitor_columns.faults_from_summary(summary),
     )
 
 
 def _view_columns(names, data, table_meta, scenario):
     """Plate joints (6 x 3) and the probe tip (3) in G per row, for the 3D view."""
-    if not all(c in names for c in C.PLATE_POSITION + C.CARDAN):
+    if not all(c in names for c in monitor_columns.PLATE_POSITION + monitor_columns.CARDAN):
         return [], None
     from sdhs.monitor.platform_view import PlatformView
 
     view = PlatformView.from_documents(table_meta, scenario)
-    p = data[[names.index(c) for c in C.PLATE_POSITION]]
-    phi = data[[names.index(c) for c in C.CARDAN]]
+    p = data[[names.index(c) for c in monitor_columns.PLATE_POSITION]]
+    phi = data[[names.index(c) for c in monitor_columns.CARDAN]]
     rows = data.shape[1]
     out = np.full((21, rows), np.nan)
     for k in range(rows):

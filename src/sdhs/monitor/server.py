@@ -31,6 +31,7 @@ SEND_BUFFER_BYTES = 128 * 1024
 
 
 def is_loopback(host: str) -> bool:
+    """True if ``host`` is "localhost" or a loopback IPv4/IPv6 address (brackets allowed); other names are not resolved."""
     if host.lower() == "localhost":
         return True
     try:

@@ -43,6 +43,9 @@ MAGIC_SUBSCRIBE = _magic("SU01")  #: subscriber -> publisher: lease request (hea
 
 
 class PacketError(ValueError):
+    """A datagram that is not a valid sdhs message; ``reason`` ("length", "magic", "crc",
+    "value") is the counter key (docs/protocols/links.md)."""
+
     def __init__(self, reason: str, message: str):
         super().__init__(message)
         self.reason = reason
@@ -77,6 +80,10 @@ def _finite(vals, name):
 
 
 class Location(NamedTuple):
+    """A decoded location datagram (``SQ01``, DCU -> SCU): header fields, ``dcu_state`` (0
+    tracking, 1 frozen, 2 done), ``flags`` (bit 0: captured), ``q`` (6,) and ``qdot`` (6,)
+    (m/s, rad/s)."""
+
     seq: int
     t_send_ns: int
     t_origin_ns: int
@@ -87,18 +94,30 @@ class Location(NamedTuple):
 
 
 def pack_location(buf, seq, t_send_ns, t_origin_ns, dcu_state, flags, q, qdot) -> int:
+    """Write a location datagram (``SQ01``, 128 bytes, big-endian; docs/protocols/links.md)
+    into ``buf[0:128]``: q (6,) = (p_GP_G (m), alpha, beta, gamma (rad)), qdot (6,) (m/s,
+    rad/s). Returns the size, 128. ``seq`` is taken mod 2^32."""
     LOCATION.pack_into(buf, 0, MAGIC_LOCATION, seq & 0xFFFFFFFF, t_send_ns, t_origin_ns, dcu_state, flags, *q, *qdot, 0)
     _finish(buf, LOCATION.size)
     return LOCATION.size
 
 
 def unpack_location(data) -> Location:
+    """Decode a location datagram (``SQ01``, 128 bytes, big-endian; docs/protocols/links.md).
+
+    Raises :class:`PacketError` ("length", "magic", "crc", or "value" for a non-finite q or
+    qdot) on a bad datagram.
+    """
     f = _check(data, LOCATION, MAGIC_LOCATION, "location")
     _finite(f[6:18], "location")
     return Location(f[1], f[2], f[3], f[4], f[5], f[6:12], f[12:18])
 
 
 class Command(NamedTuple):
+    """A decoded command datagram (``SC01``, SCU -> platform): header fields, ``mode`` (a
+    :class:`PlatformState` code), ``flags`` (bit 0: reset latched faults), ``legs`` (6,) and
+    ``rates`` (6,)."""
+
     seq: int
     t_send_ns: int
     t_origin_ns: int
@@ -109,18 +128,30 @@ class Command(NamedTuple):
 
 
 def pack_command(buf, seq, t_send_ns, t_origin_ns, mode, flags, legs, rates) -> int:
+    """Write a command datagram (``SC01``, 128 bytes, big-endian; docs/protocols/platform.md)
+    into ``buf[0:128]``: six leg length commands (m) and six leg rate feed-forwards (m/s).
+    Returns the size, 128. ``seq`` is taken mod 2^32."""
     COMMAND.pack_into(buf, 0, MAGIC_COMMAND, seq & 0xFFFFFFFF, t_send_ns, t_origin_ns, mode, flags, *legs, *rates, 0)
     _finish(buf, COMMAND.size)
     return COMMAND.size
 
 
 def unpack_command(data) -> Command:
+    """Decode a command datagram (``SC01``, 128 bytes, big-endian; docs/protocols/platform.md).
+
+    Raises :class:`PacketError` ("length", "magic", "crc", or "value" for a non-finite leg or
+    rate) on a bad datagram.
+    """
     f = _check(data, COMMAND, MAGIC_COMMAND, "command")
     _finite(f[6:18], "command")
     return Command(f[1], f[2], f[3], f[4], f[5], f[6:12], f[12:18])
 
 
 class Status(NamedTuple):
+    """A decoded status datagram (``SS01``, platform -> SCU): header fields, ``echo_seq``,
+    ``state`` (a :class:`PlatformState` code), ``fault_bits`` (:class:`FaultBits`, latched),
+    ``legs`` (6,) and ``rates`` (6,)."""
+
     seq: int
     t_send_ns: int
     t_origin_ns: int
@@ -132,6 +163,9 @@ class Status(NamedTuple):
 
 
 def pack_status(buf, seq, t_send_ns, t_origin_ns, echo_seq, state, fault_bits, legs, rates) -> int:
+    """Write a status datagram (``SS01``, 136 bytes, big-endian; docs/protocols/platform.md)
+    into ``buf[0:136]``: six actual leg lengths (m) and rates (m/s). Returns the size, 136.
+    ``seq`` and ``echo_seq`` are taken mod 2^32."""
     STATUS.pack_into(
         buf, 0, MAGIC_STATUS, seq & 0xFFFFFFFF, t_send_ns, t_origin_ns, echo_seq & 0xFFFFFFFF, state, 0, fault_bits, *legs, *rates, 0
     )
@@ -140,18 +174,27 @@ def pack_status(buf, seq, t_send_ns, t_origin_ns, echo_seq, state, fault_bits, l
 
 
 def unpack_status(data) -> Status:
+    """Decode a status datagram (``SS01``, 136 bytes, big-endian; docs/protocols/platform.md).
+
+    Raises :class:`PacketError` ("length", "magic", "crc", or "value" for a non-finite leg or
+    rate) on a bad datagram.
+    """
     f = _check(data, STATUS, MAGIC_STATUS, "status")
     _finite(f[8:20], "status")
     return Status(f[1], f[2], f[3], f[4], f[5], f[7], f[8:14], f[14:20])
 
 
 def pack_subscribe(buf, seq, t_send_ns) -> int:
+    """Write a subscribe datagram (``SU01``, header + CRC, 28 bytes, big-endian;
+    docs/protocols/links.md, "Telemetry stream") into ``buf[0:28]``; returns 28."""
     SUBSCRIBE.pack_into(buf, 0, MAGIC_SUBSCRIBE, seq & 0xFFFFFFFF, t_send_ns, 0, 0)
     _finish(buf, SUBSCRIBE.size)
     return SUBSCRIBE.size
 
 
 def is_subscribe(data) -> bool:
+    """True if ``data`` is a valid subscribe datagram (``SU01``, 28 bytes, checksum right);
+    never raises."""
     try:
         _check(data, SUBSCRIBE, MAGIC_SUBSCRIBE, "subscribe")
     except PacketError:
@@ -166,6 +209,7 @@ MAX_FRAME_VALUES = 1024
 
 
 def frame_size(n: int) -> int:
+    """Bytes of a telemetry frame (``ST01``) of ``n`` values: 32-byte head, 8 n of values, 4-byte CRC."""
     return FRAME_HEAD.size + 8 * n + 4
 
 
@@ -184,6 +228,9 @@ class FramePacker:
         self._view = memoryview(self.buf)
 
     def pack(self, seq: int, t_send_ns: int, t_origin_ns: int, values) -> memoryview:
+        """Encode one row, ``values`` (n,) float64, as a telemetry frame (``ST01``, big-endian,
+        :func:`frame_size` (n) bytes; docs/protocols/links.md) into the packer's buffer and
+        return a view of it (valid until the next call). ``seq`` is taken mod 2^32."""
         FRAME_HEAD.pack_into(self.buf, 0, MAGIC_FRAME, seq & 0xFFFFFFFF, t_send_ns, t_origin_ns, self.schema_id, self.source, self.n)
         self._values[:] = values  # one byte-swapping copy, not n Python floats
         _finish(self.buf, self.size)
@@ -191,6 +238,9 @@ class FramePacker:
 
 
 class Frame(NamedTuple):
+    """A decoded telemetry frame (``ST01``): header fields, ``schema_id``, ``source`` (1 dcu,
+    2 scu, 3 rig, 4 supervisor) and ``values`` (n floats, non-finite ones allowed)."""
+
     seq: int
     t_send_ns: int
     t_origin_ns: int
@@ -210,6 +260,12 @@ def _check_var(data, magic, name, min_size):
 
 
 def unpack_frame(data) -> Frame:
+    """Decode a telemetry frame (``ST01``, big-endian, :func:`frame_size` (n) bytes;
+    docs/protocols/links.md).
+
+    Raises :class:`PacketError` ("length" if shorter than 36 bytes or not the size its ``n``
+    gives, "magic", "crc") on a bad datagram; the values are not checked for finiteness.
+    """
     _check_var(data, MAGIC_FRAME, "frame", FRAME_HEAD.size + 4)
     _, seq, ts, to, sid, src, n = FRAME_HEAD.unpack_from(data)
     if len(data) != frame_size(n):
@@ -244,11 +300,18 @@ def _unpack_text(data, magic, name):
 
 
 def pack_schema(seq, t_ns, schema_id, source, columns: list[str], meta: dict | None = None) -> bytes:
+    """A schema datagram (``SM01``, big-endian; docs/protocols/links.md): 32-byte head, the
+    UTF-8 JSON ``{"columns": [...], "meta": {...}}``, CRC. Raises ValueError if the JSON
+    exceeds 60000 bytes."""
     return _pack_text(MAGIC_SCHEMA, seq, t_ns, schema_id, source, 0, {"columns": list(columns), "meta": meta or {}})
 
 
 def unpack_schema(data):
-    """(schema_id, source, columns, meta)."""
+    """Decode a schema datagram (``SM01``) to (schema_id, source, columns, meta).
+
+    Raises :class:`PacketError` ("length", "magic", "crc", or "value" for a payload that is
+    not a JSON object with a list of column names) on a bad datagram.
+    """
     _, _, sid, src, _, p = _unpack_text(data, MAGIC_SCHEMA, "schema")
     cols = p.get("columns")
     if not isinstance(cols, list) or not all(isinstance(c, str) for c in cols):
@@ -257,11 +320,18 @@ def unpack_schema(data):
 
 
 def pack_event(seq, t_ns, source, severity, payload: dict) -> bytes:
+    """An event datagram (``SE01``, big-endian; docs/protocols/links.md): 32-byte head with
+    ``seq`` as the event seq, ``severity`` (0 info, 1 warning, 2 fault), the UTF-8 JSON
+    ``payload``, CRC. Raises ValueError if the JSON exceeds 60000 bytes."""
     return _pack_text(MAGIC_EVENT, seq, t_ns, seq, source, severity, payload)
 
 
 def unpack_event(data):
-    """(seq, t_ns, source, severity, payload)."""
+    """Decode an event datagram (``SE01``) to (seq, t_ns, source, severity, payload).
+
+    Raises :class:`PacketError` ("length", "magic", "crc", or "value" for a payload that is
+    not a JSON object) on a bad datagram.
+    """
     seq, t_ns, _, src, sev, p = _unpack_text(data, MAGIC_EVENT, "event")
     return seq, t_ns, src, sev, p
 
@@ -272,6 +342,7 @@ def magic_of(data) -> int:
 
 
 def schema_id_of(columns: list[str]) -> int:
+    """The schema id of a column list: CRC-32 of the names joined by newlines (uint32)."""
     return zlib.crc32("\n".join(columns).encode())
 
 

@@ -56,6 +56,9 @@ class RdtDecodeError(ValueError):
 
 @dataclass(frozen=True)
 class RdtRequest:
+    """One decoded RDT request (8 bytes, docs/protocols/rdt.md): ``command`` a :class:`Command`
+    code, ``sample_count`` the records asked for (0 = infinite)."""
+
     command: int
     sample_count: int = 0
 

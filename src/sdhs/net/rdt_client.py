@@ -272,6 +272,9 @@ class RdtClient:
     # ---- bookkeeping --------------------------------------------------------------------------
 
     def stats(self) -> dict:
+        """Counters as a plain dict: datagrams, malformed, timeouts, refused, pending_dropped,
+        and from the sequence check received, lost, duplicated, out_of_order, restarts and
+        last_rdt_sequence (None before the first record)."""
         tr = self._seq
         out = dict(self._counters)
         out.update(received=tr.accepted, lost=tr.lost, duplicated=tr.duplicated, out_of_order=tr.late, restarts=tr.restarts,

@@ -192,6 +192,8 @@ class RdtServer:
     # ---- lifecycle ---------------------------------------------------------------------------
 
     def start(self) -> "RdtServer":
+        """Start the UDP and HTTP threads (once; later calls do nothing) and return the server.
+        Raises RuntimeError after :meth:`close`."""
         if self._closed:
             raise RuntimeError("rdt_server: closed")
         if not self._started:

@@ -39,6 +39,9 @@ class SequenceTracker:
         self._last = None
 
     def accept(self, seq: int) -> bool:
+        """Count ``seq`` (uint32); True if the datagram is to be used: the first one, a newer one
+        (a gap of d adds d - 1 to ``lost``) or a restart at ``restart_seq``; False for a
+        duplicate or a late one (more than 2^31 behind, mod 2^32)."""
         self.received += 1
         if self._last is None:
             self._last = seq
@@ -62,6 +65,8 @@ class SequenceTracker:
         return True
 
     def rejected(self, reason: str) -> None:
+        """Count a datagram dropped before its sequence number was read, under ``reason``
+        (a PacketError / RdtDecodeError reason such as "length", "magic", "crc", "value")."""
         self.received += 1
         self.rejected_by[reason] = self.rejected_by.get(reason, 0) + 1
         self.rejected_total += 1
@@ -83,3 +88,15 @@ class SequenceTracker:
             "stale": self.stale_count,
             "rejected": dict(self.rejected_by),
         }
+
+
+#: the timing columns each realtime unit adds to its rows (sdhs.distributed.health)
+TIMING_COLUMNS = ["wake_latency_ns", "compute_ns", "cpu_ns", "overruns", "ticks_skipped"]
+#: a link's counters as the units publish them, ``link_<name>_<counter>`` (SequenceTracker's)
+LINK_COUNTERS = ("received", "accepted", "lost", "duplicated", "late", "stale", "rejected")
+
+
+def health_columns(link_names) -> list[str]:
+    """The health columns of a unit that receives the links ``link_names``: its timing, then
+    each link's counters."""
+    return TIMING_COLUMNS + [f"link_{n}_{c}" for n in link_names for c in LINK_COUNTERS]

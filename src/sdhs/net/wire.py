@@ -62,7 +62,7 @@ _FIXED_F = 28  #: offset of the 12 doubles in a location or a command
 _STATUS_F = 36  #: offset of the 12 doubles in a status
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, fastmath=False)
 def crc32(b, n):
     """zlib.crc32 of b[0:n] (table-driven)."""
     c = np.uint32(0xFFFFFFFF)
@@ -190,25 +190,25 @@ def _decode_fixed(b, n, magic, hdr, vals):
     return OK
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, fastmath=False)
 def pack_location(b, seq, t_send_ns, t_origin_ns, dcu_state, flags, q, qdot):
     """A location datagram into b (>= 128 bytes); its size."""
     return _pack_fixed(b, MAGIC_LOCATION, seq, t_send_ns, t_origin_ns, dcu_state, flags, q, qdot)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, fastmath=False)
 def decode_location(b, n, hdr, vals):
     """b[0:n] as a location: hdr (see the module doc), vals = q(6), qdot(6); a REASONS index."""
     return _decode_fixed(b, n, MAGIC_LOCATION, hdr, vals)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, fastmath=False)
 def pack_command(b, seq, t_send_ns, t_origin_ns, mode, flags, legs, rates):
     """A command datagram into b (>= 128 bytes); its size."""
     return _pack_fixed(b, MAGIC_COMMAND, seq, t_send_ns, t_origin_ns, mode, flags, legs, rates)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, fastmath=False)
 def decode_command(b, n, hdr, vals):
     """b[0:n] as a command: hdr, vals = legs(6), rates(6); a REASONS index."""
     return _decode_fixed(b, n, MAGIC_COMMAND, hdr, vals)
@@ -217,7 +217,7 @@ def decode_command(b, n, hdr, vals):
 # ---- status (platform -> SCU) -----------------------------------------------------------------
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, fastmath=False)
 def pack_status(b, seq, t_send_ns, t_origin_ns, echo_seq, state, fault_bits, legs, rates):
     """A status datagram into b (>= 136 bytes); its size."""
     _put_header(b, MAGIC_STATUS, seq, t_send_ns, t_origin_ns)
@@ -231,7 +231,7 @@ def pack_status(b, seq, t_send_ns, t_origin_ns, echo_seq, state, fault_bits, leg
     return STATUS_SIZE
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, fastmath=False)
 def decode_status(b, n, hdr, vals):
     """b[0:n] as a status: hdr, vals = legs(6), rates(6); a REASONS index."""
     r = _check(b, n, STATUS_SIZE, MAGIC_STATUS)
@@ -249,7 +249,7 @@ def decode_status(b, n, hdr, vals):
 # ---- telemetry frame (one row of a known schema) ---------------------------------------------
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, fastmath=False)
 def pack_frame(b, seq, t_send_ns, t_origin_ns, schema_id, source, values):
     """A telemetry frame of values into b (>= 36 + 8 len(values) bytes); its size."""
     n = values.shape[0]
@@ -263,7 +263,7 @@ def pack_frame(b, seq, t_send_ns, t_origin_ns, schema_id, source, values):
     return size
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, fastmath=False)
 def decode_frame(b, n, schema_id, source, hdr, vals):
     """b[0:n] as a telemetry frame of ``schema_id`` from ``source`` with len(vals) values
     (anything else: "value"), values into vals (non-finite values are allowed: a frame carries

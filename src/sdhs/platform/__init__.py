@@ -13,7 +13,9 @@ Public API (Python, validating, allocating):
 The compiled kernels underneath (allocation-free, flat float64 arrays) live in the modules:
 ``kinematics`` (ik_lengths, ik_legs, leg_jacobian, jacobian_inverse_condition, fk_solve),
 ``limits`` (pose_check, limiter_reset, limiter_step), ``servo`` (servo_reset, servo_step),
-``leg_commands`` (location_to_leg_commands, pose_to_leg_commands).
+``leg_commands`` (location_to_leg_commands, pose_to_leg_commands). Each flat array's layout
+is a :class:`sdhs.layout.Layout` beside its kernels (``geometry.GEO``, ``kinematics.FKO``,
+``limits.LIM``, ``servo.SERVO_PARAMS``, ...).
 """
 
 from sdhs.platform.geometry import StewartGeometry, symmetric_geometry

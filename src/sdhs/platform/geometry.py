@@ -10,16 +10,9 @@ Each joint also has an axis, a unit vector along the leg direction at the centre
 joint's angular range (base axes in G, plate axes in P, both pointing from base towards
 plate); the joint angle is the angle between the leg and that axis.
 
-The compiled kernels take the geometry as one flat float64 array ``geo`` (length
-:data:`NGEO`) with this layout:
-
-* ``geo[GEO_BASE + 3*i + k]``        base joint i, coordinate k, in G (m)
-* ``geo[GEO_PLATE + 3*i + k]``       plate joint i, coordinate k, in P (m)
-* ``geo[GEO_BASE_AXIS + 3*i + k]``   base joint axis i, in G (unit)
-* ``geo[GEO_PLATE_AXIS + 3*i + k]``  plate joint axis i, in P (unit)
-* ``geo[GEO_CHAR_LENGTH]``           characteristic length (m) that makes the Jacobian's
-  rotation columns commensurate with its translation columns (RMS distance of the plate
-  joints from their centroid)
+The compiled kernels take the geometry as one flat float64 array ``geo``, layout :data:`GEO`
+(joint i, coordinate k of a block at ``block + 3*i + k``). Its characteristic length makes the
+Jacobian's rotation columns commensurate with its translation columns.
 """
 
 from __future__ import annotations
@@ -29,12 +22,28 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-GEO_BASE = 0
-GEO_PLATE = 18
-GEO_BASE_AXIS = 36
-GEO_PLATE_AXIS = 54
-GEO_CHAR_LENGTH = 72
-NGEO = 73
+from sdhs.layout import AXES, Block, Layout, scalar
+
+#: Column suffixes of a (6, 3) joint block stored row-major: ``0x, 0y, 0z, 1x, ...``.
+_JOINT_COMPONENTS = tuple(f"{i}{c}" for i in range(6) for c in AXES)
+
+GEO = Layout(
+    "platform.geo",
+    [
+        Block("base", 18, "m", "G", "base joint centres a_i (6x3, row-major)", _JOINT_COMPONENTS),
+        Block("plate", 18, "m", "P", "plate joint centres b_i (6x3, row-major)", _JOINT_COMPONENTS),
+        Block("base_axis", 18, "-", "G", "base joint axes, unit, base towards plate (6x3, row-major)", _JOINT_COMPONENTS),
+        Block("plate_axis", 18, "-", "P", "plate joint axes, unit, base towards plate (6x3, row-major)", _JOINT_COMPONENTS),
+        scalar("char_length", "m", "RMS distance of the plate joints from their centroid; scales the Jacobian's rotation columns"),
+    ],
+    doc="Stewart platform geometry, built by StewartGeometry",
+)
+GEO_BASE = GEO.at("base")
+GEO_PLATE = GEO.at("plate")
+GEO_BASE_AXIS = GEO.at("base_axis")
+GEO_PLATE_AXIS = GEO.at("plate_axis")
+GEO_CHAR_LENGTH = GEO.at("char_length")
+NGEO = GEO.size
 
 #: Two joint points closer than this fraction of the layout's size count as coincident.
 DISTINCT_REL_TOL = 1e-6
@@ -106,10 +115,10 @@ class StewartGeometry:
         centred = plate - plate.mean(axis=0)
         char_length = float(np.sqrt(np.mean(np.sum(centred * centred, axis=1))))
         geo = np.empty(NGEO)
-        geo[GEO_BASE : GEO_BASE + 18] = base.ravel()
-        geo[GEO_PLATE : GEO_PLATE + 18] = plate.ravel()
-        geo[GEO_BASE_AXIS : GEO_BASE_AXIS + 18] = base_axis.ravel()
-        geo[GEO_PLATE_AXIS : GEO_PLATE_AXIS + 18] = plate_axis.ravel()
+        geo[GEO.span("base")] = base.ravel()
+        geo[GEO.span("plate")] = plate.ravel()
+        geo[GEO.span("base_axis")] = base_axis.ravel()
+        geo[GEO.span("plate_axis")] = plate_axis.ravel()
         geo[GEO_CHAR_LENGTH] = char_length
         for arr in (base, plate, base_axis, plate_axis, geo):
             arr.setflags(write=False)

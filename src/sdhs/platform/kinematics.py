@@ -24,8 +24,10 @@ singularity.
 Forward kinematics: damped Newton iteration on the rotation manifold, see :func:`fk_solve`.
 
 All kernels are numba-compiled and allocate nothing; ``ws`` is scratch space of length
-:data:`NWS` (no meaning between calls). The Python functions at the end validate input and
-allocate their results, for set-up code, tests and scripts.
+:data:`NWS` (no meaning between calls; the regions a kernel uses are the layouts
+:data:`FK_WS` and :data:`INVERSE_CONDITION_WS`). The options and results of forward
+kinematics are the layouts :data:`FKO` and :data:`FKI`. The Python functions at the end
+validate input and allocate their results, for set-up code, tests and scripts.
 """
 
 from __future__ import annotations
@@ -36,24 +38,81 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from sdhs.layout import Block, Layout, mat3, scalar, vec3
 from sdhs.math.rotations import mat_mat
 from sdhs.platform.geometry import GEO_BASE, GEO_CHAR_LENGTH, GEO_PLATE, StewartGeometry
 
-#: Scratch length the kinematics kernels need.
+#: Scratch length the kinematics kernels need: every scratch layout of the platform fits in it
+#: (one ``ws`` serves kernels that run one after the other).
 NWS = 160
 
-# ---- forward kinematics options (flat array ``fko``) and result codes ----------------------
-FKO_MAX_ITERATIONS = 0  #: Newton iterations allowed
-FKO_TOL_LENGTH = 1  #: converged when max |leg length residual| <= this (m) ...
-FKO_TOL_STEP = 2  #: ... and the Newton step is <= this in position (m) and rotation (rad)
-FKO_MAX_STEP_POSITION = 3  #: a step moves P's origin by at most this (m)
-FKO_MAX_STEP_ROTATION = 4  #: a step turns the plate by at most this (rad)
-NFKO = 5
+# ---- scratch regions (flat array ``ws``) ---------------------------------------------------
+FK_WS = Layout(
+    "platform.fk_ws",
+    [
+        Block("jacobian", 36, "-", "G", "leg Jacobian J at the iterate (6x6, row-major)"),
+        Block("elimination", 42, "-", "", "augmented matrix [J | rhs] of solve6 (6x7, row-major)"),
+        Block("residual", 6, "m", "", "leg length residual f at the iterate"),
+        Block("step", 6, "m, rad", "G", "Newton step (dp, dtheta)"),
+        Block("lengths", 6, "m", "", "leg lengths at the iterate or the trial pose"),
+        vec3("trial_position", "m", "G", "p_GP_G of the trial pose"),
+        mat3("trial_rotation", "", "R_GP of the trial pose"),
+        mat3("step_rotation", "G", "expm(skew(lambda dtheta))"),
+        Block("trial_residual", 6, "m", "", "-f for the solve, then the residual at the trial pose"),
+    ],
+    size=NWS,
+    doc="scratch of fk_solve",
+)
+FKW_JACOBIAN = FK_WS.at("jacobian")
+FKW_ELIMINATION = FK_WS.at("elimination")
+FKW_RESIDUAL = FK_WS.at("residual")
+FKW_STEP = FK_WS.at("step")
+FKW_LENGTHS = FK_WS.at("lengths")
+FKW_TRIAL_POSITION = FK_WS.at("trial_position")
+FKW_TRIAL_ROTATION = FK_WS.at("trial_rotation")
+FKW_STEP_ROTATION = FK_WS.at("step_rotation")
+FKW_TRIAL_RESIDUAL = FK_WS.at("trial_residual")
 
-FKI_ITERATIONS = 0  #: steps taken
-FKI_RESIDUAL = 1  #: max |leg length residual| at the returned pose (m)
-FKI_STEP = 2  #: size of the last step taken: max(|dp| m, |dtheta| rad)
-NFKI = 3
+INVERSE_CONDITION_WS = Layout(
+    "platform.inverse_condition_ws",
+    [Block("gram", 36, "-", "", "length-scaled J^T J (6x6, row-major), diagonalised in place")],
+    size=NWS,
+    doc="scratch of jacobian_inverse_condition",
+)
+ICW_GRAM = INVERSE_CONDITION_WS.at("gram")
+
+# ---- forward kinematics options (flat array ``fko``), info (``fki``) and result codes ------
+FKO = Layout(
+    "platform.fko",
+    [
+        scalar("max_iterations", "-", "Newton iterations allowed"),
+        scalar("tol_length", "m", "converged when max |leg length residual| <= this ..."),
+        scalar("tol_step", "m, rad", "... and the Newton step is <= this in position (m) and rotation (rad)"),
+        scalar("max_step_position", "m", "a step moves P's origin by at most this"),
+        scalar("max_step_rotation", "rad", "a step turns the plate by at most this"),
+    ],
+    doc="forward kinematics options, built by FKOptions.as_array",
+)
+FKO_MAX_ITERATIONS = FKO.at("max_iterations")
+FKO_TOL_LENGTH = FKO.at("tol_length")
+FKO_TOL_STEP = FKO.at("tol_step")
+FKO_MAX_STEP_POSITION = FKO.at("max_step_position")
+FKO_MAX_STEP_ROTATION = FKO.at("max_step_rotation")
+NFKO = FKO.size
+
+FKI = Layout(
+    "platform.fki",
+    [
+        scalar("iterations", "-", "steps taken"),
+        scalar("residual", "m", "max |leg length residual| at the returned pose"),
+        scalar("step", "m, rad", "size of the last step taken: max(|dp| m, |dtheta| rad)"),
+    ],
+    doc="forward kinematics info, written by fk_solve",
+)
+FKI_ITERATIONS = FKI.at("iterations")
+FKI_RESIDUAL = FKI.at("residual")
+FKI_STEP = FKI.at("step")
+NFKI = FKI.size
 
 FK_CONVERGED = 0
 FK_MAX_ITERATIONS = 1
@@ -79,7 +138,7 @@ _PIVOT_REL_TOL = 1e-14
 # ---- inverse kinematics and Jacobian -------------------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def ik_lengths(geo, p_GP_G, R_GP, out_lengths):
     """Leg lengths ``out_lengths`` (6,) in m of the pose (p_GP_G (3,) m in G, R_GP (3, 3))."""
     for i in range(6):
@@ -92,7 +151,7 @@ def ik_lengths(geo, p_GP_G, R_GP, out_lengths):
         out_lengths[i] = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def ik_legs(geo, p_GP_G, R_GP, out_lengths, out_u_G):
     """Leg lengths ``out_lengths`` (6,) m and unit leg directions ``out_u_G`` (6, 3), base to plate, in G."""
     for i in range(6):
@@ -109,7 +168,7 @@ def ik_legs(geo, p_GP_G, R_GP, out_lengths, out_u_G):
         out_u_G[i, 2] = d2 / L
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def leg_jacobian(geo, p_GP_G, R_GP, out_lengths, out_J):
     """Leg lengths ``out_lengths`` (6,) m and the Jacobian ``out_J`` (6, 6) at a pose.
 
@@ -138,7 +197,7 @@ def leg_jacobian(geo, p_GP_G, R_GP, out_lengths, out_J):
         out_J[i, 5] = r0 * u1 - r1 * u0
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def symmetric_eigen_extremes(A, n):
     """(lambda_min, lambda_max) of the symmetric (n, n) matrix A by cyclic Jacobi rotations.
 
@@ -187,14 +246,15 @@ def symmetric_eigen_extremes(A, n):
     return lmin, lmax
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def jacobian_inverse_condition(geo, J, ws):
     """Inverse condition number sigma_min / sigma_max (in [0, 1]) of J diag(1,1,1,1/l,1/l,1/l).
 
     J (6, 6) from :func:`leg_jacobian`; l = ``geo[GEO_CHAR_LENGTH]`` (m) makes the rotation
-    columns dimensionless like the translation columns. 0 at a singularity. Uses ws[0:36].
+    columns dimensionless like the translation columns. 0 at a singularity. Scratch: ``ws``
+    as :data:`INVERSE_CONDITION_WS`.
     """
-    A = ws[0:36].reshape((6, 6))
+    A = ws[ICW_GRAM : ICW_GRAM + 36].reshape((6, 6))
     inv_l = 1.0 / geo[GEO_CHAR_LENGTH]
     for a in range(6):
         sa = 1.0 if a < 3 else inv_l
@@ -214,7 +274,7 @@ def jacobian_inverse_condition(geo, J, ws):
 # ---- forward kinematics --------------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def rotation_exp(w0, w1, w2, out):
     """out (3, 3) = expm(skew(w)), the rotation by |w| rad about w (Rodrigues)."""
     th2 = w0 * w0 + w1 * w1 + w2 * w2
@@ -237,7 +297,7 @@ def rotation_exp(w0, w1, w2, out):
     out[2, 1] = a * w0 + b * w1 * w2
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def orthonormalize(R):
     """Gram-Schmidt on the columns of R (3, 3) in place; removes round-off drift."""
     n = math.sqrt(R[0, 0] * R[0, 0] + R[1, 0] * R[1, 0] + R[2, 0] * R[2, 0])
@@ -254,7 +314,7 @@ def orthonormalize(R):
     R[2, 2] = R[0, 0] * R[1, 1] - R[1, 0] * R[0, 1]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def solve6(J, rhs, M, out_x):
     """Solve J x = rhs (6 x 6) by Gaussian elimination with partial pivoting, M (6, 7) scratch.
 
@@ -299,7 +359,7 @@ def solve6(J, rhs, M, out_x):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def _residual(L, lengths, f):
     fmax = 0.0
     fsq = 0.0
@@ -311,13 +371,14 @@ def _residual(L, lengths, f):
     return fmax, fsq
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def fk_solve(geo, lengths, p_GP_G, R_GP, fko, ws, out_info):
     """Forward kinematics: the pose whose leg lengths are ``lengths`` (6,) m, nearest the guess.
 
     ``p_GP_G`` (3,) and ``R_GP`` (3, 3) hold the guess on entry (in realtime: the last pose)
-    and the solution on return. Options ``fko`` (:data:`NFKO`, see FKO_*), scratch ``ws``
-    (:data:`NWS`), ``out_info`` (:data:`NFKI`): iterations, final max residual (m), last step.
+    and the solution on return. Options ``fko`` (layout :data:`FKO`), scratch ``ws``
+    (:data:`NWS`, regions :data:`FK_WS`), ``out_info`` (layout :data:`FKI`): iterations, final
+    max residual (m), last step.
     Returns a status FK_* (0 = converged); on failure the pose is the last iterate.
 
     Method: Newton on the residual f_i = L_i(p, R) - lengths_i with the update
@@ -328,15 +389,15 @@ def fk_solve(geo, lengths, p_GP_G, R_GP, fko, ws, out_info):
     step from the current iterate (the estimate of the remaining error) is <= FKO_TOL_STEP in
     both position (m) and rotation (rad); that last step is applied.
     """
-    J = ws[0:36].reshape((6, 6))
-    M = ws[36:78].reshape((6, 7))
-    f = ws[78:84]
-    delta = ws[84:90]
-    L = ws[90:96]
-    pt = ws[96:99]
-    Rt = ws[99:108].reshape((3, 3))
-    E = ws[108:117].reshape((3, 3))
-    ft = ws[117:123]
+    J = ws[FKW_JACOBIAN : FKW_JACOBIAN + 36].reshape((6, 6))
+    M = ws[FKW_ELIMINATION : FKW_ELIMINATION + 42].reshape((6, 7))
+    f = ws[FKW_RESIDUAL : FKW_RESIDUAL + 6]
+    delta = ws[FKW_STEP : FKW_STEP + 6]
+    L = ws[FKW_LENGTHS : FKW_LENGTHS + 6]
+    pt = ws[FKW_TRIAL_POSITION : FKW_TRIAL_POSITION + 3]
+    Rt = ws[FKW_TRIAL_ROTATION : FKW_TRIAL_ROTATION + 9].reshape((3, 3))
+    E = ws[FKW_STEP_ROTATION : FKW_STEP_ROTATION + 9].reshape((3, 3))
+    ft = ws[FKW_TRIAL_RESIDUAL : FKW_TRIAL_RESIDUAL + 6]
     out_info[FKI_ITERATIONS] = 0.0
     out_info[FKI_RESIDUAL] = math.inf
     out_info[FKI_STEP] = 0.0
@@ -422,7 +483,7 @@ def fk_solve(geo, lengths, p_GP_G, R_GP, fko, ws, out_info):
 # ---- batch kernels (set-up code: planners, checks) -----------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def ik_batch(geo, p_GP_G, R_GP, out_lengths, out_u_G):
     """IK over n poses: p_GP_G (n, 3), R_GP (n, 3, 3) -> out_lengths (n, 6) m, out_u_G (n, 6, 3)."""
     for k in range(p_GP_G.shape[0]):
@@ -451,6 +512,7 @@ class FKOptions:
                 raise ValueError(f"fk.{name}: must be > 0 (got {value})")
 
     def as_array(self) -> np.ndarray:
+        """The options as the kernel's ``fko`` array (NFKO,) float64, layout :data:`FKO`."""
         fko = np.empty(NFKO)
         fko[FKO_MAX_ITERATIONS] = self.max_iterations
         fko[FKO_TOL_LENGTH] = self.tol_length
@@ -482,6 +544,8 @@ class FKResult:
 
 
 def as_vector3(name: str, value) -> np.ndarray:
+    """``value`` as a new float64 array (3,); ValueError naming ``name`` unless it is a finite
+    3-vector."""
     arr = np.array(value, dtype=np.float64).reshape(-1) if np.ndim(value) else None
     if arr is None or arr.shape != (3,) or not np.all(np.isfinite(arr)):
         raise ValueError(f"{name}: must be a finite 3-vector (got {value!r})")
@@ -489,6 +553,8 @@ def as_vector3(name: str, value) -> np.ndarray:
 
 
 def as_rotation(name: str, value, tol: float = 1e-8) -> np.ndarray:
+    """``value`` as a C-contiguous float64 (3, 3) rotation matrix; ValueError naming ``name``
+    unless it is finite with max |R^T R - I| <= ``tol`` and det(R) >= 0."""
     arr = np.array(value, dtype=np.float64)
     if arr.shape != (3, 3) or not np.all(np.isfinite(arr)):
         raise ValueError(f"{name}: must be a finite (3, 3) rotation matrix (got shape {arr.shape})")

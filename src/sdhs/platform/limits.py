@@ -1,6 +1,6 @@
 """Platform limits: the workspace check of a pose and the leg command limiter.
 
-Limits (:class:`PlatformLimits`, flat array ``lim`` of length :data:`NLIM`):
+Limits (:class:`PlatformLimits`, flat array ``lim``, layout :data:`LIM`):
 
 * ``length_min``, ``length_max`` (m): leg length range (joint centre to joint centre) that
   commands may use; the actuators' mechanical end stops lie outside it (servo model)
@@ -9,7 +9,10 @@ Limits (:class:`PlatformLimits`, flat array ``lim`` of length :data:`NLIM`):
   its joint's axis (see :mod:`sdhs.platform.geometry`)
 * ``inverse_condition_min``: poses whose scaled Jacobian has a smaller inverse condition
   number count as near-singular
-* ``lim[LIM_DT]``: the loop step (s) the limiter runs at
+* ``dt`` (s, in ``lim`` only): the loop step the limiter runs at
+
+The pose check's values, the limiter's state and its report are the layouts
+:data:`POSE_VALUES`, :data:`LIMITER_STATE` and :data:`LIMITER_REPORT`.
 
 The limiter works in discrete time on the output sequence y_k (one value per leg per step):
 speed v_k = (y_k - y_{k-1}) / dt, acceleration (v_k - v_{k-1}) / dt. Its state per leg is
@@ -42,18 +45,40 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from sdhs.layout import Block, Layout, scalar
 from sdhs.platform.geometry import GEO_BASE_AXIS, GEO_PLATE_AXIS, StewartGeometry
-from sdhs.platform.kinematics import NWS, as_rotation, as_vector3, jacobian_inverse_condition, leg_jacobian
+from sdhs.platform.kinematics import (
+    INVERSE_CONDITION_WS,
+    NWS,
+    as_rotation,
+    as_vector3,
+    jacobian_inverse_condition,
+    leg_jacobian,
+)
 
-LIM_LENGTH_MIN = 0
-LIM_LENGTH_MAX = 1
-LIM_SPEED_MAX = 2
-LIM_ACCEL_MAX = 3
-LIM_BASE_JOINT_MAX = 4
-LIM_PLATE_JOINT_MAX = 5
-LIM_INV_COND_MIN = 6
-LIM_DT = 7
-NLIM = 8
+LIM = Layout(
+    "platform.lim",
+    [
+        scalar("length_min", "m", "shortest leg command (joint centre to joint centre)"),
+        scalar("length_max", "m", "longest leg command; the end stops lie outside [length_min, length_max]"),
+        scalar("speed_max", "m/s", "leg speed of the commands"),
+        scalar("accel_max", "m/s^2", "leg acceleration of the commands"),
+        scalar("base_joint_angle_max", "rad", "largest angle between a leg and its base joint's axis"),
+        scalar("plate_joint_angle_max", "rad", "largest angle between a leg and its plate joint's axis"),
+        scalar("inverse_condition_min", "-", "smaller inverse condition numbers count as near-singular"),
+        scalar("dt", "s", "the loop step the limiter runs at"),
+    ],
+    doc="platform limits, built by PlatformLimits.as_array",
+)
+LIM_LENGTH_MIN = LIM.at("length_min")
+LIM_LENGTH_MAX = LIM.at("length_max")
+LIM_SPEED_MAX = LIM.at("speed_max")
+LIM_ACCEL_MAX = LIM.at("accel_max")
+LIM_BASE_JOINT_MAX = LIM.at("base_joint_angle_max")
+LIM_PLATE_JOINT_MAX = LIM.at("plate_joint_angle_max")
+LIM_INV_COND_MIN = LIM.at("inverse_condition_min")
+LIM_DT = LIM.at("dt")
+NLIM = LIM.size
 
 # ---- pose check ----------------------------------------------------------------------------
 POSE_LENGTH_MIN = 1  #: a leg shorter than length_min
@@ -62,17 +87,51 @@ POSE_BASE_JOINT = 4  #: a base joint angle above base_joint_angle_max
 POSE_PLATE_JOINT = 8  #: a plate joint angle above plate_joint_angle_max
 POSE_SINGULAR = 16  #: inverse condition below inverse_condition_min
 
-PV_LENGTH = 0  #: out_values[0:6]: leg lengths (m)
-PV_BASE_ANGLE = 6  #: out_values[6:12]: base joint angles (rad)
-PV_PLATE_ANGLE = 12  #: out_values[12:18]: plate joint angles (rad)
-PV_INV_COND = 18  #: out_values[18]: inverse condition number
-NPV = 19
+POSE_VALUES = Layout(
+    "platform.pose_values",
+    [
+        Block("lengths", 6, "m", "", "leg lengths"),
+        Block("base_joint_angles", 6, "rad", "", "angle between each leg and its base joint's axis"),
+        Block("plate_joint_angles", 6, "rad", "", "angle between each leg and its plate joint's axis"),
+        scalar("inverse_condition", "-", "inverse condition number of the length-scaled Jacobian"),
+    ],
+    doc="values the pose check compares with the limits",
+)
+PV_LENGTH = POSE_VALUES.at("lengths")
+PV_BASE_ANGLE = POSE_VALUES.at("base_joint_angles")
+PV_PLATE_ANGLE = POSE_VALUES.at("plate_joint_angles")
+PV_INV_COND = POSE_VALUES.at("inverse_condition")
+NPV = POSE_VALUES.size
+
+#: pose_check's scratch; jacobian_inverse_condition works in the first region meanwhile.
+POSE_CHECK_WS = Layout(
+    "platform.pose_check_ws",
+    [
+        Block("inverse_condition", INVERSE_CONDITION_WS.used, "-", "", "jacobian_inverse_condition's scratch"),
+        Block("free", 4, "-", "", "unused"),
+        Block("jacobian", 36, "-", "G", "leg Jacobian at the pose (6x6, row-major)"),
+        Block("lengths", 6, "m", "", "leg lengths at the pose"),
+    ],
+    size=NWS,
+    doc="scratch of pose_check",
+)
+PCW_JACOBIAN = POSE_CHECK_WS.at("jacobian")
+PCW_LENGTHS = POSE_CHECK_WS.at("lengths")
 
 # ---- limiter -------------------------------------------------------------------------------
-LS_Y = 0  #: state[0:6]: last output leg lengths (m)
-LS_V = 6  #: state[6:12]: last output speeds (m/s)
-LS_CMD = 12  #: state[12:18]: last commands (m)
-NLS = 18
+LIMITER_STATE = Layout(
+    "platform.limiter_state",
+    [
+        Block("y", 6, "m", "", "last output leg lengths"),
+        Block("v", 6, "m/s", "", "last output speeds"),
+        Block("cmd", 6, "m", "", "last commands"),
+    ],
+    doc="state of the leg command limiter, set by limiter_reset",
+)
+LS_Y = LIMITER_STATE.at("y")
+LS_V = LIMITER_STATE.at("v")
+LS_CMD = LIMITER_STATE.at("cmd")
+NLS = LIMITER_STATE.size
 
 LIM_STROKE = 1  #: the command was outside [length_min, length_max]
 LIM_SPEED = 2  #: the output speed was set by speed_max
@@ -82,9 +141,17 @@ LIM_UNSAFE = 16  #: the state was not safe (bad reset); the stroke still holds, 
 LIM_INVALID = 32  #: a non-finite command, replaced by the previous command
 LIM_OFFSET = 64  #: the output differs from the command by more than OFFSET_TOL
 
-REP_OFFSET = 0  #: out_report[0:6]: command - output (m)
-REP_FLAGS = 6  #: out_report[6:12]: per-leg LIM_* bits (small integers stored as float64)
-NREP = 12
+LIMITER_REPORT = Layout(
+    "platform.limiter_report",
+    [
+        Block("offset", 6, "m", "", "command - output"),
+        Block("flags", 6, "-", "", "per-leg LIM_* bits (small integers stored as float64)"),
+    ],
+    doc="what limiter_step changed, per leg",
+)
+REP_OFFSET = LIMITER_REPORT.at("offset")
+REP_FLAGS = LIMITER_REPORT.at("flags")
+NREP = LIMITER_REPORT.size
 
 #: Output - command differences below this (m) do not raise LIM_OFFSET (round-off).
 OFFSET_TOL = 1e-9
@@ -111,7 +178,7 @@ LIMITER_FLAG_TEXT = {
 }
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def _clamp_unit(c):
     if c > 1.0:
         return 1.0
@@ -120,15 +187,16 @@ def _clamp_unit(c):
     return c
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def pose_check(geo, lim, p_GP_G, R_GP, ws, out_values):
     """Workspace check of a pose: returns POSE_* flags (0 = inside every limit).
 
-    ``out_values`` (:data:`NPV`): leg lengths (m), base and plate joint angles (rad), inverse
-    condition (see PV_*). ``ws``: scratch of length :data:`sdhs.platform.kinematics.NWS`.
+    ``out_values`` (layout :data:`POSE_VALUES`): leg lengths (m), base and plate joint angles
+    (rad), inverse condition. ``ws``: scratch of length :data:`sdhs.platform.kinematics.NWS`,
+    regions :data:`POSE_CHECK_WS`.
     """
-    J = ws[40:76].reshape((6, 6))
-    L = ws[76:82]
+    J = ws[PCW_JACOBIAN : PCW_JACOBIAN + 36].reshape((6, 6))
+    L = ws[PCW_LENGTHS : PCW_LENGTHS + 6]
     leg_jacobian(geo, p_GP_G, R_GP, L, J)
     flags = 0
     for i in range(6):
@@ -161,14 +229,14 @@ def pose_check(geo, lim, p_GP_G, R_GP, ws, out_values):
     return flags
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def pose_check_batch(geo, lim, p_GP_G, R_GP, ws, out_values, out_flags):
     """:func:`pose_check` over n poses: p_GP_G (n, 3), R_GP (n, 3, 3) -> out_values (n, NPV), out_flags (n,) int64."""
     for k in range(p_GP_G.shape[0]):
         out_flags[k] = pose_check(geo, lim, p_GP_G[k], R_GP[k], ws, out_values[k])
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def braking_speed(distance, accel_max, dt):
     """Largest speed v >= 0 (m/s) for the coming step such that moving v dt now and braking after
     (speed falling by accel_max dt per step, the last step to 0) covers at most ``distance`` m.
@@ -189,23 +257,23 @@ def braking_speed(distance, accel_max, dt):
     return (S / (n + 1.0) + 0.5 * n) * accel_max * dt
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def limiter_reset(state, legs):
-    """Limiter state (:data:`NLS`) at rest at leg lengths ``legs`` (6,) m (safe if inside the stroke)."""
+    """Limiter state (layout :data:`LIMITER_STATE`) at rest at leg lengths ``legs`` (6,) m (safe if inside the stroke)."""
     for i in range(6):
         state[LS_Y + i] = legs[i]
         state[LS_V + i] = 0.0
         state[LS_CMD + i] = legs[i]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def limiter_step(lim, state, cmd, out_legs, out_report):
     """One loop step of the leg command limiter.
 
     ``cmd`` (6,) commanded leg lengths (m) -> ``out_legs`` (6,) limited lengths (m) that respect
     the stroke, speed and acceleration limits of ``lim`` given the previous output ``state``
-    (:data:`NLS`, updated). ``out_report`` (:data:`NREP`): command - output per leg (m) and the
-    per-leg LIM_* flags. Returns the OR of all legs' flags (0 = passed through unchanged).
+    (layout :data:`LIMITER_STATE`, updated). ``out_report`` (layout :data:`LIMITER_REPORT`):
+    command - output per leg (m) and the per-leg LIM_* flags. Returns the OR of all legs' flags (0 = passed through unchanged).
     """
     lo_len = lim[LIM_LENGTH_MIN]
     hi_len = lim[LIM_LENGTH_MAX]
@@ -304,7 +372,7 @@ def limiter_step(lim, state, cmd, out_legs, out_report):
     return all_flags
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def limiter_run(lim, state, cmds, out_legs, out_report):
     """:func:`limiter_step` over n steps: cmds (n, 6) -> out_legs (n, 6), out_report (n, NREP); returns the OR of all flags."""
     all_flags = 0
@@ -373,19 +441,19 @@ class PoseCheck:
 def describe_pose_flags(flags: int, values: np.ndarray, limits: PlatformLimits) -> tuple[str, ...]:
     """Human-readable reasons for POSE_* ``flags`` with the offending values (from pose_check)."""
     reasons = []
-    L = values[PV_LENGTH : PV_LENGTH + 6]
+    L = values[POSE_VALUES.span("lengths")]
     if flags & POSE_LENGTH_MIN:
         i = int(np.argmin(L))
         reasons.append(f"leg {i} length {L[i]:.6g} m < length_min {limits.length_min:.6g} m")
     if flags & POSE_LENGTH_MAX:
         i = int(np.argmax(L))
         reasons.append(f"leg {i} length {L[i]:.6g} m > length_max {limits.length_max:.6g} m")
-    for flag, off, lim_value, label in (
-        (POSE_BASE_JOINT, PV_BASE_ANGLE, limits.base_joint_angle_max, "base"),
-        (POSE_PLATE_JOINT, PV_PLATE_ANGLE, limits.plate_joint_angle_max, "plate"),
+    for flag, block, lim_value, label in (
+        (POSE_BASE_JOINT, "base_joint_angles", limits.base_joint_angle_max, "base"),
+        (POSE_PLATE_JOINT, "plate_joint_angles", limits.plate_joint_angle_max, "plate"),
     ):
         if flags & flag:
-            ang = values[off : off + 6]
+            ang = values[POSE_VALUES.span(block)]
             i = int(np.argmax(ang))
             reasons.append(f"leg {i} {label} joint angle {math.degrees(ang[i]):.4g} deg > {math.degrees(lim_value):.4g} deg")
     if flags & POSE_SINGULAR:
@@ -401,9 +469,9 @@ def check_pose(geometry: StewartGeometry, limits: PlatformLimits, p_GP_G, R_GP) 
     return PoseCheck(
         flags == 0,
         flags,
-        values[PV_LENGTH : PV_LENGTH + 6].copy(),
-        values[PV_BASE_ANGLE : PV_BASE_ANGLE + 6].copy(),
-        values[PV_PLATE_ANGLE : PV_PLATE_ANGLE + 6].copy(),
+        values[POSE_VALUES.span("lengths")].copy(),
+        values[POSE_VALUES.span("base_joint_angles")].copy(),
+        values[POSE_VALUES.span("plate_joint_angles")].copy(),
         float(values[PV_INV_COND]),
         describe_pose_flags(flags, values, limits),
     )

@@ -2,7 +2,7 @@
 
 :class:`Platform` bundles the geometry, limits, servo parameters, forward kinematics
 options and home pose, with the flat float64 arrays the compiled kernels take (``geo``,
-``lim``, ``sp``, ``fko``). It is built once from the scenario (``PlatformSpec.build()``) or
+``lim``, ``servo_p``, ``fko``). It is built once from the scenario (``PlatformSpec.build()``) or
 by :func:`paper_platform`.
 
 The paper-sized defaults (docs/platform.md explains the numbers): the seed's docking moves
@@ -55,7 +55,7 @@ class Platform:
     """Constants of the Stewart platform, ready for the kernels (all SI, frames as in docs).
 
     ``home_p_GP_G`` (3,) m and ``home_R_GP`` (3, 3): the home pose; ``dt`` (s): the loop step
-    the limiter and servo run at. Derived: ``geo``, ``lim``, ``sp``, ``fko`` flat arrays and
+    the limiter and servo run at. Derived: ``geo``, ``lim``, ``servo_p``, ``fko`` flat arrays and
     ``home_legs`` (6,) m. Validated: the home pose lies inside the workspace, the servo's end
     stops lie outside the command range and the servo runs at ``dt``.
     """
@@ -99,8 +99,8 @@ class Platform:
         return self.geometry.geo
 
     @property
-    def sp(self) -> np.ndarray:
-        return self.servo.sp
+    def servo_p(self) -> np.ndarray:
+        return self.servo.servo_p
 
     def new_limiter_state(self, legs=None) -> np.ndarray:
         """Limiter state at rest at ``legs`` (default: home)."""
@@ -119,6 +119,7 @@ class Platform:
 
 
 def paper_limits() -> PlatformLimits:
+    """The paper-sized default leg and joint limits (the PAPER_* constants; angles in rad)."""
     return PlatformLimits(
         length_min=PAPER_LENGTH_MIN,
         length_max=PAPER_LENGTH_MAX,

@@ -37,9 +37,10 @@ from sdhs.math.rotations import R_to_cardan_yzx
 from sdhs.platform.kinematics import NWS, as_rotation, as_vector3, ik_batch, leg_jacobian
 from sdhs.platform.limits import (
     LIMITER_FLAG_TEXT,
+    LIMITER_REPORT,
     NPV,
+    POSE_VALUES,
     PV_INV_COND,
-    PV_LENGTH,
     REP_FLAGS,
     describe_pose_flags,
     limit_leg_commands,
@@ -230,7 +231,7 @@ def plan_approach(platform, p_touch_G, R_touch_GP, twist_touch, t_touch: float, 
 
     values = _check_poses(platform, p, R, t, "planner.t_touch: the trajectory leaves the workspace")
     min_ic = float(np.min(values[:, PV_INV_COND]))
-    legs = np.ascontiguousarray(values[:, PV_LENGTH : PV_LENGTH + 6])
+    legs = np.ascontiguousarray(values[:, POSE_VALUES.span("lengths")])
     lengths_chk = np.empty_like(legs)
     u = np.empty((n + 1, 6, 3))
     ik_batch(platform.geometry.geo, p, R, lengths_chk, u)
@@ -262,8 +263,9 @@ def plan_approach(platform, p_touch_G, R_touch_GP, twist_touch, t_touch: float, 
         )
     _out, rep, flags = limit_leg_commands(platform.lim, legs[1:], legs[0])
     if flags:
-        k = int(np.flatnonzero(np.any(rep[:, REP_FLAGS:] != 0, axis=1))[0])
-        i = int(np.flatnonzero(rep[k, REP_FLAGS:])[0])
+        leg_flags = LIMITER_REPORT.span("flags")
+        k = int(np.flatnonzero(np.any(rep[:, leg_flags] != 0, axis=1))[0])
+        i = int(np.flatnonzero(rep[k, leg_flags])[0])
         bits = int(rep[k, REP_FLAGS + i])
         words = ", ".join(text for bit, text in LIMITER_FLAG_TEXT.items() if bits & bit)
         raise PlanError(

@@ -13,6 +13,7 @@ import numpy as np
 
 
 def skew(v) -> np.ndarray:
+    """The (3, 3) cross-product matrix of v (3,): skew(v) @ x = v x x."""
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
@@ -40,6 +41,7 @@ def jacobian(base_G, plate_P, p_GP_G, R_GP):
 
 
 def inverse_condition(J, char_length):
+    """sigma_min / sigma_max of J (6, 6) diag(1, 1, 1, 1/l, 1/l, 1/l), l = ``char_length`` (m), by SVD."""
     s = np.linalg.svd(J @ np.diag([1.0, 1.0, 1.0, 1 / char_length, 1 / char_length, 1 / char_length]), compute_uv=False)
     return s[-1] / s[0]
 

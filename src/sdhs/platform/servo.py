@@ -20,11 +20,9 @@ and end stops are then applied per sub-step, and the delay is resolved to one su
 (T_d is rounded to a whole number of sub-steps). The delay line is a ring buffer of past
 commands inside the state array.
 
-Flat arrays:
-
-* parameters ``sp`` (:data:`NSP`, see SP_*), built by :func:`servo_params`
-* state (length :func:`servo_state_size`): step counter, positions x (6, m), speeds x' (6,
-  m/s), ring buffer of the last ``nbuf`` commands (nbuf x 6, m)
+Flat arrays: parameters ``servo_p``, layout :data:`SERVO_PARAMS`, built by :func:`servo_params`;
+state (length :func:`servo_state_size`), layout :data:`SERVO_STATE` followed by the ring
+buffer of the last ``nbuf`` commands (nbuf x 6, m).
 """
 
 from __future__ import annotations
@@ -36,23 +34,53 @@ import numpy as np
 import scipy.linalg
 from numba import njit
 
-SP_SUBSTEPS = 0  #: sub-steps per loop step
-SP_H = 1  #: sub-step (s)
-SP_DELAY_SUBSTEPS = 2  #: transport delay in sub-steps
-SP_NBUF = 3  #: ring buffer length in loop steps
-SP_PHI = 4  #: sp[4:8]: transition matrix (row major) of (x - u, x') over one sub-step
-SP_SPEED_MAX = 8  #: m/s
-SP_END_MIN = 9  #: m
-SP_END_MAX = 10  #: m
-SP_WN = 11  #: natural frequency (rad/s)
-SP_ZETA = 12  #: damping ratio
-SP_DT = 13  #: loop step (s)
-NSP = 14
+from sdhs.layout import Block, Layout, scalar
 
-SS_STEP = 0  #: state[0]: loop steps taken since reset
-SS_X = 1  #: state[1:7]: leg lengths (m)
-SS_V = 7  #: state[7:13]: leg speeds (m/s)
-SS_BUF = 13  #: state[13:13 + 6 nbuf]: ring buffer of commands, slot s at 13 + 6 (s mod nbuf)
+SERVO_PARAMS = Layout(
+    "platform.servo_params",
+    [
+        scalar("substeps", "-", "sub-steps per loop step"),
+        scalar("h", "s", "sub-step"),
+        scalar("delay_substeps", "-", "transport delay in sub-steps"),
+        scalar("nbuf", "-", "ring buffer length in loop steps"),
+        Block("phi", 4, "-", "", "transition matrix of (x - u, x') over one sub-step (2x2, row-major)", ("00", "01", "10", "11")),
+        scalar("speed_max", "m/s", "valve (flow) saturation"),
+        scalar("end_min", "m", "lower mechanical end stop"),
+        scalar("end_max", "m", "upper mechanical end stop"),
+        scalar("wn", "rad/s", "natural frequency"),
+        scalar("zeta", "-", "damping ratio"),
+        scalar("dt", "s", "loop step"),
+    ],
+    doc="servo parameters, built by servo_params",
+)
+SP_SUBSTEPS = SERVO_PARAMS.at("substeps")
+SP_H = SERVO_PARAMS.at("h")
+SP_DELAY_SUBSTEPS = SERVO_PARAMS.at("delay_substeps")
+SP_NBUF = SERVO_PARAMS.at("nbuf")
+SP_PHI = SERVO_PARAMS.at("phi")
+SP_SPEED_MAX = SERVO_PARAMS.at("speed_max")
+SP_END_MIN = SERVO_PARAMS.at("end_min")
+SP_END_MAX = SERVO_PARAMS.at("end_max")
+SP_WN = SERVO_PARAMS.at("wn")
+SP_ZETA = SERVO_PARAMS.at("zeta")
+SP_DT = SERVO_PARAMS.at("dt")
+NSP = SERVO_PARAMS.size
+
+#: The fixed head of the servo state; the ring buffer of commands follows it, slot s at
+#: SS_BUF + 6 (s mod nbuf), so the state's length depends on the delay (servo_state_size).
+SERVO_STATE = Layout(
+    "platform.servo_state",
+    [
+        scalar("step", "-", "loop steps taken since reset"),
+        Block("x", 6, "m", "", "leg lengths"),
+        Block("v", 6, "m/s", "", "leg speeds"),
+    ],
+    doc="servo state before the ring buffer of commands, set by servo_reset",
+)
+SS_STEP = SERVO_STATE.at("step")
+SS_X = SERVO_STATE.at("x")
+SS_V = SERVO_STATE.at("v")
+SS_BUF = SERVO_STATE.size
 
 SERVO_SPEED_SATURATED = 1  #: a leg ran at speed_max during the step
 SERVO_END_STOP = 2  #: a leg sat on an end stop during the step
@@ -71,7 +99,7 @@ def natural_frequency(bandwidth_hz: float, damping_ratio: float) -> float:
 
 @dataclass(frozen=True, eq=False)
 class ServoParams:
-    """Servo parameters and the kernels' ``sp`` array (see the module doc)."""
+    """Servo parameters and the kernels' ``servo_p`` array (see the module doc)."""
 
     bandwidth_hz: float
     damping_ratio: float
@@ -81,30 +109,30 @@ class ServoParams:
     end_stop_max: float
     dt: float
     substeps: int
-    sp: np.ndarray
+    servo_p: np.ndarray
 
     @property
     def natural_frequency(self) -> float:
         """w_n (rad/s)."""
-        return float(self.sp[SP_WN])
+        return float(self.servo_p[SP_WN])
 
     @property
     def delay_s(self) -> float:
         """The delay as modelled (s), a whole number of sub-steps."""
-        return float(self.sp[SP_DELAY_SUBSTEPS] * self.sp[SP_H])
+        return float(self.servo_p[SP_DELAY_SUBSTEPS] * self.servo_p[SP_H])
 
     @property
     def state_size(self) -> int:
-        return servo_state_size(self.sp)
+        return servo_state_size(self.servo_p)
 
     def frequency_response(self, f_hz) -> np.ndarray:
         """Continuous-time X/C(j 2 pi f) of one leg: second order times the modelled delay."""
-        return servo_frequency_response(self.sp, f_hz)
+        return servo_frequency_response(self.servo_p, f_hz)
 
     def new_state(self, legs) -> np.ndarray:
         """A state at rest at leg lengths ``legs`` (6,) m, the delay line filled with them."""
         state = np.empty(self.state_size)
-        servo_reset(self.sp, state, np.ascontiguousarray(legs, dtype=np.float64))
+        servo_reset(self.servo_p, state, np.ascontiguousarray(legs, dtype=np.float64))
         return state
 
 
@@ -138,40 +166,42 @@ def servo_params(
     E = scipy.linalg.expm(A * h)
     nd = int(round(delay_ms * 1e-3 / h))
     nbuf = -(-nd // substeps) + 1  # ceil(nd / substeps) + 1
-    sp = np.empty(NSP)
-    sp[SP_SUBSTEPS] = substeps
-    sp[SP_H] = h
-    sp[SP_DELAY_SUBSTEPS] = nd
-    sp[SP_NBUF] = nbuf
-    sp[SP_PHI : SP_PHI + 4] = E.ravel()
-    sp[SP_SPEED_MAX] = speed_max
-    sp[SP_END_MIN] = end_stop_min
-    sp[SP_END_MAX] = end_stop_max
-    sp[SP_WN] = wn
-    sp[SP_ZETA] = damping_ratio
-    sp[SP_DT] = dt
-    sp.setflags(write=False)
-    return ServoParams(bandwidth_hz, damping_ratio, delay_ms, speed_max, end_stop_min, end_stop_max, dt, substeps, sp)
+    servo_p = np.empty(NSP)
+    servo_p[SP_SUBSTEPS] = substeps
+    servo_p[SP_H] = h
+    servo_p[SP_DELAY_SUBSTEPS] = nd
+    servo_p[SP_NBUF] = nbuf
+    servo_p[SERVO_PARAMS.span("phi")] = E.ravel()
+    servo_p[SP_SPEED_MAX] = speed_max
+    servo_p[SP_END_MIN] = end_stop_min
+    servo_p[SP_END_MAX] = end_stop_max
+    servo_p[SP_WN] = wn
+    servo_p[SP_ZETA] = damping_ratio
+    servo_p[SP_DT] = dt
+    servo_p.setflags(write=False)
+    return ServoParams(bandwidth_hz, damping_ratio, delay_ms, speed_max, end_stop_min, end_stop_max, dt, substeps, servo_p)
 
 
-def servo_state_size(sp) -> int:
-    return SS_BUF + 6 * int(sp[SP_NBUF])
+def servo_state_size(servo_p) -> int:
+    """Length of the servo state for parameters ``servo_p``: the fixed head (SS_BUF) plus the ring
+    buffer of nbuf x 6 commands."""
+    return SS_BUF + 6 * int(servo_p[SP_NBUF])
 
 
-def servo_frequency_response(sp, f_hz) -> np.ndarray:
+def servo_frequency_response(servo_p, f_hz) -> np.ndarray:
     """X/C(j 2 pi f) = w_n^2 / (w_n^2 - w^2 + 2 j zeta w_n w) * exp(-j w T_d) (no sampling effects)."""
     w = 2.0 * np.pi * np.asarray(f_hz, dtype=np.float64)
-    wn = sp[SP_WN]
-    z = sp[SP_ZETA]
-    td = sp[SP_DELAY_SUBSTEPS] * sp[SP_H]
+    wn = servo_p[SP_WN]
+    z = servo_p[SP_ZETA]
+    td = servo_p[SP_DELAY_SUBSTEPS] * servo_p[SP_H]
     return wn * wn / (wn * wn - w * w + 2j * z * wn * w) * np.exp(-1j * w * td)
 
 
-@njit(cache=True)
-def servo_reset(sp, state, legs):
+@njit(cache=True, fastmath=False)
+def servo_reset(servo_p, state, legs):
     """State at rest at ``legs`` (6,) m: x = legs, x' = 0, the delay line filled with legs."""
     state[SS_STEP] = 0.0
-    nbuf = int(sp[SP_NBUF])
+    nbuf = int(servo_p[SP_NBUF])
     for i in range(6):
         state[SS_X + i] = legs[i]
         state[SS_V + i] = 0.0
@@ -179,25 +209,25 @@ def servo_reset(sp, state, legs):
             state[SS_BUF + 6 * s + i] = legs[i]
 
 
-@njit(cache=True)
-def servo_step(sp, state, leg_cmd, out_leg_actual):
+@njit(cache=True, fastmath=False)
+def servo_step(servo_p, state, leg_cmd, out_leg_actual):
     """Advance the six actuators by one loop step dt with the command ``leg_cmd`` (6,) m.
 
     The command is held over [t_k, t_k + dt) and reaches the actuators after the delay;
     ``out_leg_actual`` (6,) m = the leg lengths at t_k + dt (speeds in state[SS_V:SS_V+6]).
     Returns SERVO_* flags (0 = linear response, no saturation, no end stop).
     """
-    nsub = int(sp[SP_SUBSTEPS])
-    nd = int(sp[SP_DELAY_SUBSTEPS])
-    nbuf = int(sp[SP_NBUF])
-    h = sp[SP_H]
-    p00 = sp[SP_PHI]
-    p01 = sp[SP_PHI + 1]
-    p10 = sp[SP_PHI + 2]
-    p11 = sp[SP_PHI + 3]
-    vmax = sp[SP_SPEED_MAX]
-    xmin = sp[SP_END_MIN]
-    xmax = sp[SP_END_MAX]
+    nsub = int(servo_p[SP_SUBSTEPS])
+    nd = int(servo_p[SP_DELAY_SUBSTEPS])
+    nbuf = int(servo_p[SP_NBUF])
+    h = servo_p[SP_H]
+    p00 = servo_p[SP_PHI]
+    p01 = servo_p[SP_PHI + 1]
+    p10 = servo_p[SP_PHI + 2]
+    p11 = servo_p[SP_PHI + 3]
+    vmax = servo_p[SP_SPEED_MAX]
+    xmin = servo_p[SP_END_MIN]
+    xmax = servo_p[SP_END_MAX]
     k = int(state[SS_STEP])
     slot = k % nbuf
     for i in range(6):
@@ -239,10 +269,10 @@ def servo_step(sp, state, leg_cmd, out_leg_actual):
     return flags
 
 
-@njit(cache=True)
-def servo_run(sp, state, leg_cmds, out_leg_actual):
+@njit(cache=True, fastmath=False)
+def servo_run(servo_p, state, leg_cmds, out_leg_actual):
     """:func:`servo_step` over n steps: leg_cmds (n, 6) -> out_leg_actual (n, 6); returns the OR of flags."""
     flags = 0
     for k in range(leg_cmds.shape[0]):
-        flags |= servo_step(sp, state, leg_cmds[k], out_leg_actual[k])
+        flags |= servo_step(servo_p, state, leg_cmds[k], out_leg_actual[k])
     return flags

@@ -58,11 +58,17 @@ class Pacing(str, Enum):
 
 
 class OverrunPolicy(str, Enum):
+    """What an overrun does to the run (``ExecutiveConfig.max_overruns`` sets the count)."""
+
     HALT = "halt"  #: stop after the max_overruns-th overrun (default 1)
     CONTINUE = "continue"  #: tolerate max_overruns overruns (None: all), stop at the next
 
 
 class HaltReason(str, Enum):
+    """Why a run ended (``summary["halt_reason"]``): every tick ran, the overrun limit, no
+    lockstep "go" within ``lockstep_timeout_ns``, :meth:`Executive.request_stop`, or an
+    exception from the step."""
+
     COMPLETED = "completed"
     OVERRUN_LIMIT = "overrun_limit"
     LOCKSTEP_TIMEOUT = "lockstep_timeout"
@@ -179,6 +185,7 @@ class TickRecord:
         return cls(*(np.empty(n_ticks, dtype=np.int64) for _ in range(7)))
 
     def reset(self) -> None:
+        """Mark every tick as not run: the time arrays to :data:`NOT_RUN`, overrun and skipped to 0."""
         for a in (self.start_ns, self.wake_latency_ns, self.compute_ns, self.wait_ns, self.cpu_ns):
             a.fill(NOT_RUN)
         self.overrun.fill(0)

@@ -42,7 +42,7 @@ class OsTuning:
       the loop's memory can be paged out (a page fault from disk stalls a tick for milliseconds)
     * ``mlock_on_fault`` with ``mlockall``: ``| MCL_ONFAULT``, lock the pages that are in memory
       and each further one when it is touched, instead of reading the whole address space in
-      first (with numba's and LLVM's libraries mapped, that costs seconds)
+      first (slow with numba's and LLVM's libraries mapped)
     * ``timer_slack_ns`` ``prctl(PR_SET_TIMERSLACK)`` for SCHED_OTHER sleeps (1 = tightest)
     * ``cpu_dma_latency_us`` hold ``/dev/cpu_dma_latency`` at this value (0: no deep C-states)
       for the run, as cyclictest does

@@ -13,7 +13,7 @@ from __future__ import annotations
 from sdhs.report.compare import Comparison, compare_runs
 from sdhs.report.figures import FigureResult, make_figures
 from sdhs.report.html import write_report
-from sdhs.report.run_folder import RunFolder, RunFolderError, read_run_folder
+from sdhs.telemetry.results import RunFolder, RunFolderError, read_run_folder
 
 __all__ = [
     "Comparison",

@@ -33,7 +33,8 @@ from sdhs.report.decimation import MAX_POINTS, minmax_rows
 from sdhs.report.figures import DPI, FIG7_PANELS, FigureResult
 from sdhs.report.metrics import energy_budget, loop_energy, rebound_ratio, restitution_value
 from sdhs.report.phases import first_contact_time, telemetry_contact_time
-from sdhs.report.run_folder import RunFolder, RunFolderError, json_safe, number, read_run_folder
+from sdhs.report.values import json_safe, number
+from sdhs.telemetry.results import RunFolder, RunFolderError, read_run_folder
 
 ALIGN_MODES = ("auto", "contact", "start")
 DEFAULT_LABELS = ("simulation", "test")
@@ -49,6 +50,9 @@ RESAMPLING = "B linearly interpolated onto A's samples within the overlap of the
 
 @dataclass
 class Alignment:
+    """How the runs were aligned: ``tau = t - t0_a`` for A, ``t - t0_b`` for B (s); ``note``
+    says so in words for the report."""
+
     method: str  #: "first_contact" or "start"
     t0_a: float
     t0_b: float
@@ -145,6 +149,7 @@ def correlate_sums(u: np.ndarray, w: np.ndarray, nfft: int) -> np.ndarray:
 
 
 def median_step(t: np.ndarray) -> float | None:
+    """Median of the positive finite steps of the times ``t`` (n,) (s); None if there are none."""
     d = np.diff(t)
     d = d[np.isfinite(d) & (d > 0)]
     return float(np.median(d)) if d.size else None
@@ -262,6 +267,9 @@ def energy_comparison(a: RunFolder, b: RunFolder) -> dict:
 
 
 def restitution_comparison(a: RunFolder, b: RunFolder) -> dict:
+    """Restitution of both runs: summary.json's coefficient if both give one, else the rebound
+    velocity ratio of the first contact (:func:`sdhs.report.metrics.rebound_ratio`). Returns
+    {method, a, b, b_minus_a, reason} (and ``details`` for the rebound ratio)."""
     ra, rb = restitution_value(a.summary), restitution_value(b.summary)
     if ra is not None and rb is not None:
         return {"method": "summary.json restitution", "a": ra, "b": rb, "b_minus_a": rb - ra, "reason": None}
@@ -395,6 +403,8 @@ def _num_td(text: str) -> str:
 
 
 def render_compare(doc: dict, fig: FigureResult | None) -> str:
+    """compare.html from the compare.json document ``doc``: panel errors, the overlay figure
+    (embedded, if drawn), energy and restitution tables, notes."""
     from sdhs.report.html import embedded_png, page
 
     la, lb = doc["a"]["label"], doc["b"]["label"]

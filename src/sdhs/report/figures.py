@@ -11,7 +11,7 @@ writes no file.
 
 matplotlib is used through its object API (``matplotlib.figure.Figure``), never pyplot: no
 display, no global backend switch, nothing left open. Margins are fixed per figure (a
-constrained layout doubles the drawing time, and the report must stay quick).
+constrained layout is slower to draw, and the report must stay quick).
 """
 
 from __future__ import annotations
@@ -92,7 +92,7 @@ class _Drawing:
         self.tel = tel
         self.t = tel["t"]
         self.max_points = max_points
-        # fixed margins (layout_margins) rather than constrained layout: it halves the drawing time
+        # fixed margins (_margins) rather than constrained layout, which is slower to draw
         self.fig = Figure(figsize=figsize)
 
     def line(self, ax, panel: str, curve: str, y: np.ndarray | None = None, label: str | None = None, **style):
@@ -122,6 +122,7 @@ def _phase_colour(name: str, code: int) -> str:
 
 
 def shade_phases(ax, segments: list[PhaseSegment]) -> None:
+    """Shade each phase segment's time span t_start..t_end (s) on ``ax`` in its phase colour."""
     for s in segments:
         if s.t_end > s.t_start:
             ax.axvspan(s.t_start, s.t_end, color=_phase_colour(s.name, s.code), alpha=0.45, lw=0, zorder=0)

@@ -17,7 +17,8 @@ import numpy as np
 from sdhs.report.decimation import MAX_POINTS
 from sdhs.report.figures import FigureResult, make_figures
 from sdhs.report.metrics import Quantity, docking_numbers, energy_budget, loop_energy
-from sdhs.report.run_folder import RunFolder, number, read_run_folder
+from sdhs.report.values import number
+from sdhs.telemetry.results import RunFolder, read_run_folder
 
 REPORT_FILE = "report.html"
 FIGURES_DIR = "figures"
@@ -154,11 +155,14 @@ def _quantity_tables(qs: list[Quantity]) -> str:
 
 
 def embedded_png(path: Path, alt: str) -> str:
+    """An ``<img>`` tag with the PNG file at ``path`` inlined as a base64 data URI."""
     data = base64.b64encode(Path(path).read_bytes()).decode("ascii")
     return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
 
 
 def figure_block(fr: FigureResult, rel_dir: str) -> str:
+    """A ``<figure>`` of a drawn figure: its PNG embedded, a caption with the columns drawn and
+    a link to its PDF under ``rel_dir`` (relative to the page)."""
     cols = sorted({c for panel in fr.data.values() for c in panel})
     cap = (
         f"<b>{html.escape(fr.title)}</b>. Columns drawn: {html.escape(', '.join(cols))}. "
@@ -168,6 +172,7 @@ def figure_block(fr: FigureResult, rel_dir: str) -> str:
 
 
 def page(title: str, body: str) -> str:
+    """A complete self-contained HTML document: ``title``, the inline style sheet, ``body`` (HTML)."""
     return (
         "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
         f"<title>{html.escape(title)}</title>\n<style>{STYLE}</style>\n</head>\n<body>\n{body}\n</body>\n</html>\n"
@@ -175,6 +180,8 @@ def page(title: str, body: str) -> str:
 
 
 def render_report(rf: RunFolder, figures: list[FigureResult]) -> str:
+    """report.html of a results folder: the summary table, the drawn figures, what was left
+    out, the resolved scenario.yaml, summary.json and the telemetry column names."""
     s = rf.summary
     name = s.get("name") or rf.path.name
     parts = [f"<h1>sdhs run report: {html.escape(str(name))}</h1>"]
@@ -235,7 +242,7 @@ def write_report(run_dir: Path, max_points: int = MAX_POINTS) -> dict[str, Path]
 
     Reads telemetry.parquet (required) and summary.json, scenario.yaml (optional). Returns
     {"report": report.html, "<figure>.png": ..., "<figure>.pdf": ...} for the figures drawn.
-    Raises :class:`sdhs.report.run_folder.RunFolderError` if the folder or its telemetry is
+    Raises :class:`sdhs.telemetry.results.RunFolderError` if the folder or its telemetry is
     missing.
     """
     run_dir = Path(run_dir)

@@ -10,13 +10,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from sdhs.report.phases import (
-    CAPTURED_PHASES,
+    captured_phases,
     first_contact_time,
     first_entry_times,
     phase_segments,
     summary_phase_times,
 )
-from sdhs.report.run_folder import number
+from sdhs.report.values import number
 
 E_DISS_PREFIX = "E_diss_"
 LOOP_ENERGY = "E_loop"  #: energy injected by a HIL loop so far (J), hil runs only
@@ -34,16 +34,19 @@ class Quantity:
 
 
 def finite_min(y: np.ndarray | None) -> float | None:
+    """Smallest finite value of ``y`` (n,); None if ``y`` is None or has no finite value."""
     y = None if y is None else y[np.isfinite(y)]
     return None if y is None or y.size == 0 else float(y.min())
 
 
 def finite_max(y: np.ndarray | None) -> float | None:
+    """Largest finite value of ``y`` (n,); None if ``y`` is None or has no finite value."""
     y = None if y is None else y[np.isfinite(y)]
     return None if y is None or y.size == 0 else float(y.max())
 
 
 def vector_columns(tel: dict, prefix: str) -> list[str] | None:
+    """The column names ``prefix_x``, ``prefix_y``, ``prefix_z`` if ``tel`` has all three, else None."""
     cols = [f"{prefix}_{a}" for a in "xyz"]
     return cols if all(c in tel for c in cols) else None
 
@@ -117,12 +120,12 @@ def docking_numbers(tel: dict, summary: dict) -> dict:
     if isinstance(mech.get("captured"), bool):
         out["captured"] = (mech["captured"], "summary")
     elif segs:
-        out["captured"] = (any(s.name in CAPTURED_PHASES for s in segs), "telemetry")
+        out["captured"] = (any(s.name in captured_phases(summary) for s in segs), "telemetry")
     cap = number(mech.get("capture_time_s"))
     if cap is not None:
         out["capture_time_s"] = (cap, "summary")
     elif segs:
-        ts = [tel_times[n] for n in CAPTURED_PHASES if n in tel_times]
+        ts = [tel_times[n] for n in captured_phases(summary) if n in tel_times]
         if ts:
             out["capture_time_s"] = (min(ts), "telemetry")
     fc = first_contact_time(summary)
@@ -160,7 +163,7 @@ def docking_numbers(tel: dict, summary: dict) -> dict:
         if band is not None:
             out["settling_band_N"] = (band, "summary")
     elif out.get("captured", (False,))[0] and "capture_time_s" in out and pf is not None:
-        from sdhs.analysis.docking import settling_time
+        from sdhs.loops.summary import settling_time
 
         F = np.sqrt(sum(tel[c] ** 2 for c in (vector_columns(tel, "F_S_S") or vector_columns(tel, "F_B_G"))))
         band = SETTLING_BAND * pf[0]

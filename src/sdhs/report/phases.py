@@ -1,8 +1,7 @@
 """Docking phases of a run, from the telemetry's ``phase`` column and summary.json.
 
 The ``phase`` column holds the phase code as a float; its names come from summary.json
-(``mechanism.phase_names``), else from the probe/cone mechanism
-(:data:`sdhs.mechanism.probe_cone.PHASE_NAMES`).
+(``mechanism.phase_names``), else from the mechanism type's registry record.
 """
 
 from __future__ import annotations
@@ -11,11 +10,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sdhs.report.run_folder import number
+from sdhs.mechanism.types import captured_phases_of, phase_names_of
+from sdhs.report.values import number
 
 PHASE_COLUMN = "phase"
-#: phases in which the latch holds the probe
-CAPTURED_PHASES = ("captured", "cushioning_aligning", "aligned")
 
 
 @dataclass(frozen=True)
@@ -31,15 +29,17 @@ class PhaseSegment:
 
 
 def phase_names(summary: dict) -> tuple[str, ...]:
-    names = (summary.get("mechanism") or {}).get("phase_names")
+    """The phase names of a run: summary.json's ``mechanism.phase_names``, else its mechanism
+    type's (sdhs.mechanism.types), else none."""
+    mech = summary.get("mechanism") or {}
+    names = mech.get("phase_names")
     if isinstance(names, (list, tuple)) and names and all(isinstance(n, str) for n in names):
         return tuple(names)
-    from sdhs.mechanism.probe_cone import PHASE_NAMES
-
-    return tuple(PHASE_NAMES)
+    return phase_names_of(mech.get("type"))
 
 
 def phase_name(code: int, names: tuple[str, ...]) -> str:
+    """The name of phase ``code`` in ``names``; "phase <code>" for a code outside them."""
     return names[code] if 0 <= code < len(names) else f"phase {code}"
 
 
@@ -104,3 +104,8 @@ def telemetry_contact_time(tel: dict[str, np.ndarray], summary: dict) -> float |
         if s.name != "free" and s.code != 0:
             return s.t_start
     return None
+
+
+def captured_phases(summary: dict) -> tuple[str, ...]:
+    """The phases of the run's mechanism type in which it holds the bodies together."""
+    return captured_phases_of((summary.get("mechanism") or {}).get("type"))

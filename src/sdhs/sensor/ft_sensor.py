@@ -31,13 +31,13 @@ with coefficients from
 
 Arrays (float64, built once by :func:`build_sensor`, state by :func:`sensor_init`):
 
-* ``sp`` parameters, layout ``SP_*`` below; ``ss`` state, layout ``SS_*`` (filter states,
-  ring-buffer head, ring buffer of ``6 * delay_steps`` values).
+* ``sensor_p`` parameters, layout :data:`SENSOR_PARAMS`; ``ss`` state, layout :data:`SENSOR_STATE`
+  (filter states, ring-buffer head) followed by the ring buffer of ``6 * delay_steps`` values.
 * The noise comes from a generator state passed into the compiled step: a uint64[4] array of
   :mod:`sdhs.math.prng` (xoshiro256**, standard normals by Box-Muller), drawn six times per
   step in axis order 0..5, only when some noise std is non-zero; seed it with
-  :meth:`SensorParams.make_rng`. (A ``numpy.random.Generator`` would cost about 10 us per
-  call of the rig's tick just to be passed in.)
+  :meth:`SensorParams.make_rng`. (A plain array, not a ``numpy.random.Generator``: passing a
+  Generator into a compiled function has a cost on every call of the rig's tick.)
 
 :func:`sensor_step` returns status flags: bit i (``1 << i``) is set when axis i saturated.
 """
@@ -50,25 +50,52 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from sdhs.layout import Block, Layout, scalar
 from sdhs.math.prng import rng_normal, rng_state
 
 NAXES = 6
 
-# ---- parameter layout (sp) --------------------------------------------------------------
-SP_BIAS = 0  #: [0:6] bias, N (axes 0-2) and N m (axes 3-5)
-SP_NOISE_STD = 6  #: [6:12] white-noise standard deviation per axis
-SP_SAT = 12  #: [12:18] saturation limit per axis (|value| <= limit; inf = none)
-SP_COUNTS = 18  #: [18:24] counts per unit per axis (0 = no quantisation)
-SP_B0 = 24  #: [24:27] filter numerator b0, b1, b2
-SP_A1 = 27  #: [27:29] filter denominator a1, a2 (a0 = 1)
-SP_DELAY = 29  #: transport delay in steps (integer value)
-SP_NOISE_ON = 30  #: 1.0 if any noise std > 0
-NSP = 31
+#: Column suffixes of a per-axis wrench block (axes 0-2 force, 3-5 moment).
+_WRENCH_COMPONENTS = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
 
-# ---- state layout (ss) --------------------------------------------------------------------
-SS_FILT = 0  #: [0:6] DF2T state s1 per axis, [6:12] s2 per axis
-SS_HEAD = 12  #: ring-buffer index of the oldest sample
-SS_RING = 16  #: [16 : 16 + 6 * delay_steps] ring buffer, slot j at [16 + 6 j : 16 + 6 j + 6]
+SENSOR_PARAMS = Layout(
+    "sensor.params",
+    [
+        Block("bias", NAXES, "N, N m", "S", "bias per axis", _WRENCH_COMPONENTS),
+        Block("noise_std", NAXES, "N, N m", "S", "white-noise standard deviation per axis", _WRENCH_COMPONENTS),
+        Block("sat", NAXES, "N, N m", "S", "saturation limit per axis (|value| <= limit; inf = none)", _WRENCH_COMPONENTS),
+        Block("counts", NAXES, "1/N, 1/(N m)", "S", "counts per unit per axis (0 = no quantisation)", _WRENCH_COMPONENTS),
+        Block("b", 3, "-", "", "filter numerator b0, b1, b2", ("0", "1", "2")),
+        Block("a", 2, "-", "", "filter denominator a1, a2 (a0 = 1)", ("1", "2")),
+        scalar("delay", "-", "transport delay in steps (integer value)"),
+        scalar("noise_on", "-", "1.0 if any noise std > 0"),
+    ],
+    doc="sensor parameters, built by build_sensor",
+)
+SP_BIAS = SENSOR_PARAMS.at("bias")
+SP_NOISE_STD = SENSOR_PARAMS.at("noise_std")
+SP_SAT = SENSOR_PARAMS.at("sat")
+SP_COUNTS = SENSOR_PARAMS.at("counts")
+SP_B0 = SENSOR_PARAMS.at("b")
+SP_A1 = SENSOR_PARAMS.at("a")
+SP_DELAY = SENSOR_PARAMS.at("delay")
+SP_NOISE_ON = SENSOR_PARAMS.at("noise_on")
+NSP = SENSOR_PARAMS.size
+
+#: The fixed head of the sensor state, 16 slots; the ring buffer follows it, slot j at
+#: SS_RING + 6 j, so the state's length depends on the delay (SensorParams.state_size).
+SENSOR_STATE = Layout(
+    "sensor.state",
+    [
+        Block("filt", 2 * NAXES, "N, N m", "S", "DF2T state: s1 per axis, then s2 per axis"),
+        scalar("head", "-", "ring-buffer index of the oldest sample"),
+    ],
+    size=16,
+    doc="sensor state before the delay ring buffer, set by sensor_init",
+)
+SS_FILT = SENSOR_STATE.at("filt")
+SS_HEAD = SENSOR_STATE.at("head")
+SS_RING = SENSOR_STATE.size
 
 #: status bit per saturated axis; ``flags & SAT_ANY`` tests for any saturation
 SAT_BITS = tuple(1 << i for i in range(NAXES))
@@ -82,12 +109,12 @@ DISCRETISATIONS = ("tustin_prewarped", "zoh")
 class SensorParams:
     """Constants of one sensor, ready for the kernels.
 
-    ``sp`` (read-only, length :data:`NSP`) is what the kernels read; the other fields describe
+    ``sensor_p`` (read-only, length :data:`NSP`) is what the kernels read; the other fields describe
     it. ``filter_b = (b0, b1, b2)`` and ``filter_a = (1, a1, a2)`` are the discrete filter in
     z^-1 (for :func:`scipy.signal.lfilter`); ``state_size`` is the length of ``ss``.
     """
 
-    sp: np.ndarray
+    sensor_p: np.ndarray
     step_s: float
     delay_steps: int
     state_size: int
@@ -113,8 +140,6 @@ def filter_coefficients(
     ``H(s) = w_c / (s + w_c)`` or "second_order" ``H(s) = w_c^2 / (s^2 + 2 damping w_c s + w_c^2)``
     with ``w_c = 2 pi cutoff_hz``; discretised at ``step_s`` (s) by ``discretisation``.
     """
-    from scipy import signal
-
     b = np.zeros(3)
     a = np.zeros(3)
     if kind == "none":
@@ -125,6 +150,8 @@ def filter_coefficients(
         raise ValueError(f"sensor.filter: unknown kind {kind!r}")
     if discretisation not in DISCRETISATIONS:
         raise ValueError(f"sensor.discretisation: unknown method {discretisation!r}")
+    from scipy import signal  # here, not at the top: importing scipy.signal costs ~0.6 s of a command
+
     wc = 2.0 * math.pi * float(cutoff_hz)
     if discretisation == "tustin_prewarped":
         wc = 2.0 / step_s * math.tan(0.5 * wc * step_s)  # analogue cut-off that maps onto w_c
@@ -159,22 +186,22 @@ def build_sensor(spec, step_s: float) -> SensorParams:
                 f"{step_s:g} s step (got {spec.cutoff_hz:g})"
             )
     b, a = filter_coefficients(spec.filter, spec.cutoff_hz, spec.filter_damping, step_s, spec.discretisation)
-    sp = np.zeros(NSP)
-    sp[SP_BIAS : SP_BIAS + 3] = spec.bias_force
-    sp[SP_BIAS + 3 : SP_BIAS + 6] = spec.bias_torque
-    sp[SP_NOISE_STD : SP_NOISE_STD + 3] = spec.noise_std_force
-    sp[SP_NOISE_STD + 3 : SP_NOISE_STD + 6] = spec.noise_std_torque
-    sp[SP_SAT : SP_SAT + 3] = np.inf if spec.saturation_force is None else spec.saturation_force
-    sp[SP_SAT + 3 : SP_SAT + 6] = np.inf if spec.saturation_torque is None else spec.saturation_torque
-    sp[SP_COUNTS : SP_COUNTS + 3] = 0.0 if spec.counts_per_force is None else spec.counts_per_force
-    sp[SP_COUNTS + 3 : SP_COUNTS + 6] = 0.0 if spec.counts_per_torque is None else spec.counts_per_torque
-    sp[SP_B0 : SP_B0 + 3] = b
-    sp[SP_A1 : SP_A1 + 2] = a[1:]
-    sp[SP_DELAY] = spec.delay_steps
-    sp[SP_NOISE_ON] = 1.0 if np.any(sp[SP_NOISE_STD : SP_NOISE_STD + 6] > 0.0) else 0.0
-    sp.flags.writeable = False
+    sensor_p = np.zeros(NSP)
+    sensor_p[SP_BIAS : SP_BIAS + 3] = spec.bias_force
+    sensor_p[SP_BIAS + 3 : SP_BIAS + 6] = spec.bias_torque
+    sensor_p[SP_NOISE_STD : SP_NOISE_STD + 3] = spec.noise_std_force
+    sensor_p[SP_NOISE_STD + 3 : SP_NOISE_STD + 6] = spec.noise_std_torque
+    sensor_p[SP_SAT : SP_SAT + 3] = np.inf if spec.saturation_force is None else spec.saturation_force
+    sensor_p[SP_SAT + 3 : SP_SAT + 6] = np.inf if spec.saturation_torque is None else spec.saturation_torque
+    sensor_p[SP_COUNTS : SP_COUNTS + 3] = 0.0 if spec.counts_per_force is None else spec.counts_per_force
+    sensor_p[SP_COUNTS + 3 : SP_COUNTS + 6] = 0.0 if spec.counts_per_torque is None else spec.counts_per_torque
+    sensor_p[SP_B0 : SP_B0 + 3] = b
+    sensor_p[SP_A1 : SP_A1 + 2] = a[1:]
+    sensor_p[SP_DELAY] = spec.delay_steps
+    sensor_p[SP_NOISE_ON] = 1.0 if np.any(sensor_p[SP_NOISE_STD : SP_NOISE_STD + 6] > 0.0) else 0.0
+    sensor_p.flags.writeable = False
     return SensorParams(
-        sp=sp,
+        sensor_p=sensor_p,
         step_s=float(step_s),
         delay_steps=int(spec.delay_steps),
         state_size=SS_RING + NAXES * int(spec.delay_steps),
@@ -206,20 +233,20 @@ def sensor_init(params: SensorParams, wrench0=None) -> np.ndarray:
     return ss
 
 
-@njit(cache=True)
-def sensor_step(sp, ss, rng, wrench_true, out_wrench_meas):
+@njit(cache=True, fastmath=False)
+def sensor_step(sensor_p, ss, rng, wrench_true, out_wrench_meas):
     """One sample: ``out_wrench_meas`` (6,) from ``wrench_true`` (6,), both (F_S_S, M_S_S).
 
     Updates ``ss`` in place, draws from ``rng`` (a :mod:`sdhs.math.prng` state) when noise is on, allocates
     nothing. Returns the status flags (bit i: axis i saturated).
     """
-    b0 = sp[SP_B0]
-    b1 = sp[SP_B0 + 1]
-    b2 = sp[SP_B0 + 2]
-    a1 = sp[SP_A1]
-    a2 = sp[SP_A1 + 1]
-    n_delay = int(sp[SP_DELAY])
-    noise_on = sp[SP_NOISE_ON] != 0.0
+    b0 = sensor_p[SP_B0]
+    b1 = sensor_p[SP_B0 + 1]
+    b2 = sensor_p[SP_B0 + 2]
+    a1 = sensor_p[SP_A1]
+    a2 = sensor_p[SP_A1 + 1]
+    n_delay = int(sensor_p[SP_DELAY])
+    noise_on = sensor_p[SP_NOISE_ON] != 0.0
     head = int(ss[SS_HEAD])
     flags = 0
     for i in range(NAXES):
@@ -236,11 +263,11 @@ def sensor_step(sp, ss, rng, wrench_true, out_wrench_meas):
         else:
             v = y
         # bias + white noise
-        v += sp[SP_BIAS + i]
+        v += sensor_p[SP_BIAS + i]
         if noise_on:
-            v += sp[SP_NOISE_STD + i] * rng_normal(rng)
+            v += sensor_p[SP_NOISE_STD + i] * rng_normal(rng)
         # saturation
-        lim = sp[SP_SAT + i]
+        lim = sensor_p[SP_SAT + i]
         if v > lim:
             v = lim
             flags |= 1 << i
@@ -248,7 +275,7 @@ def sensor_step(sp, ss, rng, wrench_true, out_wrench_meas):
             v = -lim
             flags |= 1 << i
         # quantisation: integer counts, round half to even
-        cnt = sp[SP_COUNTS + i]
+        cnt = sensor_p[SP_COUNTS + i]
         if cnt > 0.0:
             v = np.rint(v * cnt) / cnt
         out_wrench_meas[i] = v
@@ -260,8 +287,8 @@ def sensor_step(sp, ss, rng, wrench_true, out_wrench_meas):
     return flags
 
 
-@njit(cache=True)
-def sensor_run(sp, ss, rng, wrench_true_seq, out_wrench_meas_seq, out_flags):
+@njit(cache=True, fastmath=False)
+def sensor_run(sensor_p, ss, rng, wrench_true_seq, out_wrench_meas_seq, out_flags):
     """Apply :func:`sensor_step` to a sequence: (n, 6) true -> (n, 6) measured, flags (n,) int64.
 
     For offline use (e.g. a recorded ideal-loop wrench through the sensor model); returns the
@@ -269,7 +296,7 @@ def sensor_run(sp, ss, rng, wrench_true_seq, out_wrench_meas_seq, out_flags):
     """
     all_flags = 0
     for k in range(wrench_true_seq.shape[0]):
-        f = sensor_step(sp, ss, rng, wrench_true_seq[k], out_wrench_meas_seq[k])
+        f = sensor_step(sensor_p, ss, rng, wrench_true_seq[k], out_wrench_meas_seq[k])
         out_flags[k] = f
         all_flags |= f
     return all_flags
@@ -290,5 +317,5 @@ def sensor_apply(params: SensorParams, wrench_true_seq, rng=None, ss=None):
         ss = sensor_init(params)
     out = np.empty_like(w)
     flags = np.zeros(w.shape[0], dtype=np.int64)
-    sensor_run(params.sp, ss, rng, w, out, flags)
+    sensor_run(params.sensor_p, ss, rng, w, out, flags)
     return out, flags

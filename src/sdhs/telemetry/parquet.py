@@ -18,6 +18,7 @@ def write_telemetry(path: Path, columns: list[str], data: np.ndarray, meta: dict
 
 
 def read_telemetry(path: Path) -> dict[str, np.ndarray]:
+    """Every column of a telemetry Parquet file as a numpy array (n_rows,), in file order."""
     table = pq.read_table(path)
     return {name: table.column(name).to_numpy() for name in table.column_names}
 
@@ -33,6 +34,7 @@ def export_hdf5(parquet_path: Path, h5_path: Path) -> None:
 
 
 def export_csv(parquet_path: Path, csv_path: Path) -> None:
+    """The telemetry as a CSV file: a header row of column names, one line per recorded step."""
     import pyarrow.csv as pcsv
 
     pcsv.write_csv(pq.read_table(parquet_path), csv_path)

@@ -10,10 +10,9 @@ converted to ``telemetry.parquet``.
 The flush runs in the realtime loop's thread, so it must be cheap whatever the number of
 columns: each batch holds one column ``rows``, a fixed-size list of all the row's float64
 values, built from the row buffer in two calls (the names are in the schema metadata
-``sdhs.columns``; :func:`read_stream_file` returns the named columns). Measured on the 2-core
-VM, cold (one flush per 100 ms, 100 rows of 90 columns): a batch of named columns cost 590 us
-median and up to 10 ms of CPU time; the single list column about 130 us (40 us to build,
-90 us to serialise), after a first write at start-up that takes milliseconds.
+``sdhs.columns``; :func:`read_stream_file` returns the named columns). One list column costs
+far less to build and serialise than one column per name; pyarrow's slow first write is done
+at start-up, not in the loop.
 
 A unit that knows its number of rows gives ``rows=N``: the recorder then writes, at start-up,
 one batch of N rows of NaN and maps its values into memory (``mmap``, shared with the page
@@ -70,7 +69,7 @@ class StreamRecorder:
         self._buf = np.zeros((capacity, len(self.columns)))
         self._n = 0
         self.rows = 0
-        self._write(0)  # an empty first batch: pyarrow's first write costs milliseconds, not in the loop
+        self._write(0)  # an empty first batch: pyarrow's slow first write happens here, not in the loop
         self._map = None
         self._mapped = None  #: (rows, columns) float64 view of the preallocated batch's values
         self._n_mapped = 0
@@ -96,6 +95,9 @@ class StreamRecorder:
         self._mapped[-1, -1] = np.nan
 
     def append(self, values) -> None:
+        """Record one row, ``values`` (n_columns,) float64 with a finite column 0: into the
+        preallocated map while it has room, else into the buffer, which is written and flushed
+        when full or once ``flush_s`` has passed."""
         i = self._n_mapped
         if self._mapped is not None and i < self._mapped.shape[0]:
             r = self._mapped[i]
@@ -113,6 +115,7 @@ class StreamRecorder:
             self.flush()
 
     def flush(self) -> None:
+        """Write the buffered rows as one batch and flush the file; restart the flush interval."""
         self._next_flush = time.monotonic_ns() + self.flush_ns
         if self._n == 0:
             return
@@ -124,6 +127,8 @@ class StreamRecorder:
         self._file.flush()
 
     def close(self) -> None:
+        """Flush and close the stream; a preallocated recording is then rewritten with its
+        written rows only. Idempotent."""
         if self._writer is None:
             return
         self.flush()

@@ -18,7 +18,7 @@ from __future__ import annotations
 import socket
 import time
 
-from sdhs.net import packets as P
+from sdhs.net import packets
 from sdhs.net.sequence import SequenceTracker
 
 LEASE_NS = 3_000_000_000
@@ -43,8 +43,8 @@ class Publisher:
         self.columns = list(columns)
         self.source = source
         self.meta = dict(meta or {})
-        self.schema_id = P.schema_id_of(self.columns)
-        self.packer = P.FramePacker(self.schema_id, source, len(self.columns))
+        self.schema_id = packets.schema_id_of(self.columns)
+        self.packer = packets.FramePacker(self.schema_id, source, len(self.columns))
         self.clock = clock
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind((host, port))
@@ -67,7 +67,7 @@ class Publisher:
                 break
             except OSError:
                 break
-            if P.is_subscribe(memoryview(self._rx)[:n]):
+            if packets.is_subscribe(memoryview(self._rx)[:n]):
                 new = addr not in self.subscribers
                 if new and len(self.subscribers) >= MAX_SUBSCRIBERS:
                     continue
@@ -79,7 +79,7 @@ class Publisher:
                 del self.subscribers[addr]
 
     def _schema_packet(self, now: int) -> bytes:
-        return P.pack_schema(0, now, self.schema_id, self.source, self.columns, self.meta)
+        return packets.pack_schema(0, now, self.schema_id, self.source, self.columns, self.meta)
 
     def _send_to(self, addr, data) -> None:
         try:
@@ -111,7 +111,7 @@ class Publisher:
         now = self.clock()
         self._poll_leases(now)
         self.event_seq += 1
-        data = P.pack_event(self.event_seq, now, self.source, severity, payload)
+        data = packets.pack_event(self.event_seq, now, self.source, severity, payload)
         for addr in self.subscribers:
             self._send_to(addr, data)
 
@@ -135,15 +135,17 @@ class Subscriber:
         self._buf = bytearray(65536)
         self._lease_seq = 0
         self._next_lease_ns = 0
-        self._sub = bytearray(P.SUBSCRIBE.size)
+        self._sub = bytearray(packets.SUBSCRIBE.size)
 
     def renew(self, now: int | None = None) -> None:
+        """Send a subscribe datagram (``SU01``) to every publisher if a second has passed since
+        the last (``now``: clock time in ns, default the clock's); send errors are ignored."""
         now = self.clock() if now is None else now
         if now < self._next_lease_ns:
             return
         self._next_lease_ns = now + 1_000_000_000
         self._lease_seq += 1
-        P.pack_subscribe(self._sub, self._lease_seq, now)
+        packets.pack_subscribe(self._sub, self._lease_seq, now)
         for addr in self.publishers:
             try:
                 self.sock.sendto(self._sub, addr)
@@ -169,25 +171,25 @@ class Subscriber:
                 break
             count += 1
             data = memoryview(self._buf)[:n]
-            m = P.magic_of(data)
+            m = packets.magic_of(data)
             try:
-                if m == P.MAGIC_FRAME:
-                    f = P.unpack_frame(data)
+                if m == packets.MAGIC_FRAME:
+                    f = packets.unpack_frame(data)
                     tr = self.trackers.setdefault(f.source, SequenceTracker())
                     if not tr.accept(f.seq):
                         continue
                     cols = self.schemas.get((f.source, f.schema_id))
                     yield ("frame", f.source, cols, f)
-                elif m == P.MAGIC_SCHEMA:
-                    sid, src, cols, meta = P.unpack_schema(data)
+                elif m == packets.MAGIC_SCHEMA:
+                    sid, src, cols, meta = packets.unpack_schema(data)
                     self.schemas[(src, sid)] = cols
                     self.meta[src] = meta
-                elif m == P.MAGIC_EVENT:
-                    _, t_ns, src, sev, payload = P.unpack_event(data)
+                elif m == packets.MAGIC_EVENT:
+                    _, t_ns, src, sev, payload = packets.unpack_event(data)
                     yield ("event", src, sev, payload)
                 else:
                     self.rejected += 1
-            except P.PacketError:
+            except packets.PacketError:
                 self.rejected += 1
 
     def close(self) -> None:

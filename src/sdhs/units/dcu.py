@@ -1,243 +1,203 @@
-"""The docking control unit (DCU) as a process: sensor sample -> :func:`sdhs.units.kernels.dcu_tick`
-(the planner's pose before first touch, the virtual bodies from it) -> location q to the SCU.
+"""The dynamics calculation unit (DCU): the measured wrench in, the virtual bodies advanced, the
+platform location q out. Pure compiled kernels on (Model, Data); one :func:`dcu_tick` per tick.
 
-Per tick k the DCU uses the rig's sample of tick k-1 (lockstep: it waits for exactly that one;
-realtime: the newest that has arrived). A NaN or saturated sample latches a sensor fault: the
-DCU freezes the virtual bodies (stops integrating) and sends ``dcu_state = 1`` (frozen), on
-which the SCU parks. It also records the rows of the in-process loop's DCU columns (the
-dynamics' columns, the energy observer ``E_loop``, ``dcu_active``).
+Per tick: before the trigger the virtual bodies follow the trajectory planner (the plate's pose
+and twist of this tick, so the trigger at first touch is bumpless); the first sensor sample with
+|F| >= ``hil.trigger_force`` starts the DCU; from then on the sample (after force correction, if
+chosen) is moved to both centroids, the dynamics advance one step (:func:`dcu_step`) and the
+location q of eq. 14 and the plate's twist go to the SCU. The energy observer's power is
+:func:`loop_power`. docs/hil.md has the loop; the realtime DCU process is
+:mod:`sdhs.distributed.dcu`.
 """
 
 from __future__ import annotations
 
-import time
+import math
 
-import numpy as np
+from numba import njit
 
-from sdhs.net import packets as P
-
-SOURCE_DCU = 1
-STATE_TRACKING = 0
-STATE_FROZEN = 1
-STATE_DONE = 2
-FLAG_DONE = 2
-STALE_NS = 50_000_000
-PHASE_NS = 300_000  #: realtime: the DCU's ticks are released this long after the rig's
-
-
-DCU_HEAD = ["k", "E_loop", "dcu_active", "dcu_state"]  #: dcu_state: STATE_TRACKING or STATE_FROZEN
-LINKS = ("sample",)  #: the links the DCU receives (health columns, sdhs.units.health)
-
-
-def dcu_record_columns() -> list[str]:
-    """The DCU's row: tick, energy observer, state, the base telemetry columns of its virtual
-    bodies (docs/telemetry.md: ``F_S_S_*`` is the wrench it used), then its health columns."""
-    from sdhs.dynamics.outputs import BASE_COLUMNS
-    from sdhs.units.health import health_columns
-
-    return DCU_HEAD + list(BASE_COLUMNS) + health_columns(LINKS)
-
-
-def warm_dcu(s, hs) -> None:
-    """Call the DCU's kernels once on scratch arrays (numba compiles or loads them)."""
-    from sdhs.dynamics import layout as L
-    from sdhs.dynamics import outputs as O
-    from sdhs.dynamics.two_body import EXTERNAL, all_finite
-    from sdhs.net import wire
-    from sdhs.units import kernels as U
-    from sdhs.units.rig import NSAMPLE, SAMPLE_SCHEMA, SOURCE_RIG
-    from sdhs.units.safety import ArrayDecoder, sample_message
-
-    wc = O.Workspace()
-    xc = np.zeros(L.NX)
-    xc[L.AUX :] = s.mech.aux0
-    wcorr = np.zeros(6)
-    U.dcu_tick(s.model, s.integ, s.bp, hs.hp, np.zeros(U.NDST), xc, np.zeros(6), wcorr, hs.q_plan[0], hs.tw_plan[0],
-               np.array(hs.platform.home_p_GP_G, dtype=float), np.array(hs.platform.home_R_GP, dtype=float), 0.0,
-               wc.kbuf, wc.xt, wc.ws, wc.wm, wc.mws, np.zeros(6), np.zeros(6))
-    U.loop_power(s.bp, wc.ws, wcorr, np.zeros(12))
-    b = np.zeros(P.frame_size(NSAMPLE), dtype=np.uint8)
-    wire.pack_frame(b, 0, 0, 0, SAMPLE_SCHEMA, SOURCE_RIG, np.zeros(NSAMPLE))
-    ArrayDecoder(wire.decode_frame, sample_message(NSAMPLE), (SAMPLE_SCHEMA, SOURCE_RIG))  # loads the decoder
-    wire.pack_location(b, 0, 0, 0, 0, 0, np.zeros(6), np.zeros(6))
-    O.fill_row(s.model, s.bp, EXTERNAL, s.mech.mp, s.mech.md0.copy(), xc, wcorr, 0.0, wc.kbuf, wc.xt, wc.ws, wc.wm, wc.mws,
-               wc.xi, wc.out, np.zeros(O.NCOL))
-    all_finite(xc)
+from sdhs.dynamics import bodies
+from sdhs.dynamics.integrators import step
+from sdhs.dynamics.outputs import location_q, plate_twist
+from sdhs.dynamics.state import NBODY, XA_Q, XA_V, XB_P, XB_Q, XB_V, XB_W
+from sdhs.dynamics.two_body import (
+    W_PGB,
+    W_RGB,
+    W_VGB,
+    W_WGB,
+    Measured,
+    relative_kinematics,
+    rhs,
+    sensor_to_body,
+)
+from sdhs.math.rotations import R_to_quat, cardan_yzx_to_R, quat_mul
+from sdhs.model.model import (
+    COMP_FORCE_CORRECTION,
+    DST_ACTIVE,
+    DST_IN_CONTACT,
+    DST_T_TRIGGER,
+    HP_COMP,
+    HP_KCORR,
+    HP_QAG,
+    HP_TRIGGER,
+)
 
 
-def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_path, final_path,
-            faults: list[dict], wait_for_go: bool, publish_port: int | None = None, watchdog_periods: int = 20,
-            rt_priority: int = 0) -> int:
-    from sdhs.dynamics import layout as L
-    from sdhs.dynamics import outputs as O
-    from sdhs.dynamics.two_body import EXTERNAL, all_finite
-    from sdhs.loops.hil import END_NO_CONTACT
-    from sdhs.sensor.ft_sensor import SAT_ANY
-    from sdhs.telemetry.recorder import StreamRecorder
-    from sdhs.telemetry.stream import Publisher
-    from sdhs.units import kernels as U
-    from sdhs.units.health import UnitHealth
-    from sdhs.net import wire
-    from sdhs.units.rig import NSAMPLE, SAMPLE_SCHEMA, SM_P, SM_R, SM_REL, SM_W, SOURCE_RIG, _timing
-    from sdhs.units.safety import ArrayDecoder, FaultLog, LinkReceiver, SendFaults, sample_message
-    from sdhs.units.supervisor import UNIT_SETUP_NS, bind_udp, sleep_until_ns, run_unit, unit_executive, unit_system, wait_go, write_json
+@njit(cache=True, _nrt=False, fastmath=False)
+def dcu_start(m, d, q, tw):
+    """Bumpless start: the DCU's bodies put where the plate is (location q (6,), twist (6,)),
+    zero total momentum.
 
-    s, hs = unit_system(scenario_path)
-    plat = hs.platform
-    dt = s.dt
-    re = s.scenario.run.record_every
-    lockstep = pacing == "lockstep"
-    x = np.zeros(L.NX)
-    x[L.AUX :] = s.mech.aux0
-    md_dummy = s.mech.md0.copy()
-    dst = np.zeros(U.NDST)
-    w = O.Workspace()
-    U.dcu_start(s.bp, hs.hp, x, hs.q_plan[0], hs.tw_plan[0], s.bp[L.M_A], s.bp[L.M_B], w.wm, w.ws)
-    # the newest accepted sample, decoded in place: the wrench, the plate pose and the relative
-    # state the kernels read are views of it (before the first sample: no wrench, plate at home)
-    sample_in = ArrayDecoder(wire.decode_frame, sample_message(NSAMPLE), (SAMPLE_SCHEMA, SOURCE_RIG))
-    v = sample_in.message.values
-    w_meas = v[SM_W : SM_W + 6]
-    rig_p = v[SM_P : SM_P + 3]
-    rig_R = v[SM_R : SM_R + 9].reshape(3, 3)
-    rel = v[SM_REL : SM_REL + 12]
-    rig_p[:] = plat.home_p_GP_G
-    rig_R[:] = plat.home_R_GP
-    w_corr = np.zeros(6)
-    q = np.array(hs.q_plan[0], dtype=float)
-    tw = np.zeros(6)
-    n_plan = hs.q_plan.shape[0]
-    cols = dcu_record_columns()
-    rec = StreamRecorder(record_path, cols, meta={"unit": "dcu"}, rows=s.n_steps + 2)  # one row per tick
-    row = np.zeros(len(cols))
-    full = np.zeros(O.NCOL)  # fill_row's whole row; the DCU records its base columns
-    i_base = len(DCU_HEAD)
-    i_health = i_base + O.NBASE
-    pub = Publisher(cols, source=SOURCE_DCU, host=host, port=publish_port or 0)
-    log = FaultLog("dcu", pub)
-    sock = bind_udp(host, port)
-    rx = LinkReceiver("sample", sock, sample_in, stale_ns=None if lockstep else STALE_NS, watchdog_periods=watchdog_periods)
-    health = UnitHealth(LINKS, [rx])
-    buf = bytearray(P.LOCATION.size)
-    buf_u8 = np.frombuffer(buf, dtype=np.uint8)
-    inject = SendFaults([f for f in faults if f["kind"] in ("packet-loss", "outage", "duplicate", "reorder", "corrupt")])
-    st = {"code": 0, "end": "completed", "steps": 0, "e_loop": 0.0, "active": False, "frozen": False,
-          "t_freeze": None, "sent": 0, "t_last_tick": 0.0, "caught_up": 0}
-    t_origin = [0]
-    warm_dcu(s, hs)  # compile (or load) the kernels before 'ready': the first tick must not wait for numba
-    from sdhs._kernel_cache import freeze_kernels
+    A at N's origin, not rotating, q_NA = identity; B relative to it from the plate pose
+    (R_GB = R_GP, p_GB_G = p_GP_G - R_GB p_BP_B) and twist. Writes d.x (exact layout).
+    """
+    bp = m.body
+    x = d.x
+    for i in range(NBODY):
+        x[i] = 0.0
+    R_GB = d.wm[0]
+    cardan_yzx_to_R(q[3], q[4], q[5], R_GB)
+    p = bodies.P_BP_B
+    # p_GB_G, v_GB_G (w x r term), w_GB_G
+    rx = R_GB[0, 0] * bp[p] + R_GB[0, 1] * bp[p + 1] + R_GB[0, 2] * bp[p + 2]
+    ry = R_GB[1, 0] * bp[p] + R_GB[1, 1] * bp[p + 1] + R_GB[1, 2] * bp[p + 2]
+    rz = R_GB[2, 0] * bp[p] + R_GB[2, 1] * bp[p + 1] + R_GB[2, 2] * bp[p + 2]
+    wx, wy, wz = tw[3], tw[4], tw[5]
+    pab0 = q[0] - rx + bp[bodies.P_AG_G]
+    pab1 = q[1] - ry + bp[bodies.P_AG_G + 1]
+    pab2 = q[2] - rz + bp[bodies.P_AG_G + 2]
+    v0 = tw[0] - (wy * rz - wz * ry)
+    v1 = tw[1] - (wz * rx - wx * rz)
+    v2 = tw[2] - (wx * ry - wy * rx)
+    # N = A's axes at the start (q_NA = 1): vectors in G -> N with R_NG = R_AG
+    ra = bodies.R_AG
+    mA, mB = bp[bodies.M_A], bp[bodies.M_B]
+    fB = mA / (mA + mB)
+    fA = -mB / (mA + mB)
+    for i in range(3):
+        pN = bp[ra + 3 * i] * pab0 + bp[ra + 3 * i + 1] * pab1 + bp[ra + 3 * i + 2] * pab2
+        vN = bp[ra + 3 * i] * v0 + bp[ra + 3 * i + 1] * v1 + bp[ra + 3 * i + 2] * v2
+        x[XB_P + i] = pN
+        x[XA_V + i] = fA * vN
+        x[XB_V + i] = fB * vN
+    x[XA_Q] = 1.0
+    # q_NB = q_NA q_AG q_GB = q_AG q_GB
+    q_GB = d.out[0:4]
+    R_to_quat(R_GB, q_GB)
+    quat_mul(m.hil[HP_QAG : HP_QAG + 4], q_GB, x[XB_Q : XB_Q + 4])
+    # w_NB_B = R_BG w_GB_G
+    for i in range(3):
+        x[XB_W + i] = R_GB[0, i] * wx + R_GB[1, i] * wy + R_GB[2, i] * wz
 
-    freeze_kernels()
-    t0 = wait_go(wait_for_go)
-    t0 += PHASE_NS
-    sleep_until_ns(t0 - UNIT_SETUP_NS)
 
-    def send(k, t, state, flags):
-        now = time.monotonic_ns()
-        n = wire.pack_location(buf_u8, k, now, t_origin[0], state, flags, q, tw)
-        copies = 3 if flags & FLAG_DONE else inject.copies(t, buf, n)
-        for _ in range(copies):
-            try:
-                sock.sendto(buf, scu_addr)
-                st["sent"] += 1
-            except OSError:
-                pass
-        late = inject.released() if copies else None
-        if late is not None:  # reorder: the held-back older datagram goes out after this one
-            try:
-                sock.sendto(late, scu_addr)
-                st["sent"] += 1
-            except OSError:
-                pass
+@njit(cache=True, _nrt=False, fastmath=False)
+def dcu_step(m, d, w_S, out_q):
+    """The DCU's step: the wrench ``w_S`` (6,) = (F_S_S, M_S_S) that the mechanism exerts on B,
+    measured at the sensor origin S in S (N, N m), held over the step, moved to both centroids
+    (F_A = -F_B; M_A = -M_B - p_AB x F_B); d.x advanced by m.dt; ``out_q`` (6,) = the platform
+    location q = (p_GP_G (m), Phi (rad)) after the step (eq. 14); the state's kinematics are left
+    in d.ws/d.wm. Allocation-free. Returns False if the state became non-finite (the caller goes
+    to a safe state)."""
+    src = Measured(w_S)
+    rhs(m.dynamics, m.body, src, d.x, d.md, d.kbuf[0], d.mws)
+    finite = step(m.dynamics, m.integrator, m.dt, m.body, src, d.x, d.md, d.kbuf, d.xt, d.mws)
+    relative_kinematics(m.dynamics, m.body, d.x, d.ws, d.wm)
+    location_q(m.dynamics, m.body, d.ws, d.wm, d.x, out_q)
+    return finite
 
-    def finish(k, t, code, reason):
-        st["code"] = int(code)
-        st["end"] = reason
-        send(k, t, STATE_DONE, FLAG_DONE)
-        ex.request_stop()
 
-    def record(k, code):
-        """The row of tick k-1 (the in-process loop's order), after its integration."""
-        if k % re == 0 or code != 0:
-            O.fill_row(s.model, s.bp, EXTERNAL, s.mech.mp, md_dummy, x, w_corr, (k - 1) * dt + dt, w.kbuf, w.xt, w.ws, w.wm, w.mws,
-                       w.xi, w.out, full)
-            row[i_base:i_health] = full[: O.NBASE]
-            row[0], row[1], row[2] = k - 1, st["e_loop"], 1.0 if st["active"] else 0.0
-            row[3] = STATE_FROZEN if st["frozen"] else STATE_TRACKING
-            rec.append(row)
-            pub.publish(row, t_origin[0])
+@njit(cache=True, _nrt=False, fastmath=False)
+def force_correction(m, d, w_meas, out_w):
+    """out_w = w_meas + the wrench of -K (pose_dcu - pose_actual), moved to S (in S).
 
-    def integrate(k, t):
-        kp = k if k < n_plan else n_plan - 1
-        active = U.dcu_tick(s.model, s.integ, s.bp, hs.hp, dst, x, w_meas, w_corr, hs.q_plan[kp], hs.tw_plan[kp],
-                            rig_p, rig_R, t, w.kbuf, w.xt, w.ws, w.wm, w.mws, q, tw)
-        st["active"] = bool(active)
-        return active
+    d.ws/d.wm hold the DCU's relative kinematics; the pose error is that of the plate (the DCU's
+    against the actual pose d.rig_p, d.rig_R); K = ``hil.compensation.stiffness``.
+    """
+    bp = m.body
+    ws = d.ws
+    rig_p = d.rig_p
+    rig_R = d.rig_R
+    g = W_RGB
+    p = bodies.P_BP_B
+    # translational error of the plate (G) and rotational error (small angle, G)
+    dp0 = ws[W_PGB] + (ws[g + 0] * bp[p] + ws[g + 1] * bp[p + 1] + ws[g + 2] * bp[p + 2]) - rig_p[0]
+    dp1 = ws[W_PGB + 1] + (ws[g + 3] * bp[p] + ws[g + 4] * bp[p + 1] + ws[g + 5] * bp[p + 2]) - rig_p[1]
+    dp2 = ws[W_PGB + 2] + (ws[g + 6] * bp[p] + ws[g + 7] * bp[p + 1] + ws[g + 8] * bp[p + 2]) - rig_p[2]
+    # R_err = R_GB_dcu R_GP_act^T ~ I + [th]x
+    e = d.out
+    for i in range(3):
+        for j in range(3):
+            e[3 * i + j] = ws[g + 3 * i] * rig_R[j, 0] + ws[g + 3 * i + 1] * rig_R[j, 1] + ws[g + 3 * i + 2] * rig_R[j, 2]
+    th0 = 0.5 * (e[7] - e[5])
+    th1 = 0.5 * (e[2] - e[6])
+    th2 = 0.5 * (e[3] - e[1])
+    hp = m.hil
+    k = HP_KCORR
+    Fx, Fy, Fz = -hp[k] * dp0, -hp[k + 1] * dp1, -hp[k + 2] * dp2
+    Mx, My, Mz = -hp[k + 3] * th0, -hp[k + 4] * th1, -hp[k + 5] * th2
+    # to S: force in S = R_SB R_BG F; moment about S: the correction acts at the plate centre P
+    # (a pure stiffness of the plate pose), so M_S = R_SB R_BG (M + (p_P - p_S) x F)
+    px = bp[bodies.P_BP_B] - bp[bodies.P_BS_B]
+    py = bp[bodies.P_BP_B + 1] - bp[bodies.P_BS_B + 1]
+    pz = bp[bodies.P_BP_B + 2] - bp[bodies.P_BS_B + 2]
+    fb0 = ws[g + 0] * Fx + ws[g + 3] * Fy + ws[g + 6] * Fz
+    fb1 = ws[g + 1] * Fx + ws[g + 4] * Fy + ws[g + 7] * Fz
+    fb2 = ws[g + 2] * Fx + ws[g + 5] * Fy + ws[g + 8] * Fz
+    mb0 = ws[g + 0] * Mx + ws[g + 3] * My + ws[g + 6] * Mz + (py * fb2 - pz * fb1)
+    mb1 = ws[g + 1] * Mx + ws[g + 4] * My + ws[g + 7] * Mz + (pz * fb0 - px * fb2)
+    mb2 = ws[g + 2] * Mx + ws[g + 5] * My + ws[g + 8] * Mz + (px * fb1 - py * fb0)
+    rs = bodies.R_BS
+    for i in range(3):
+        out_w[i] = w_meas[i] + bp[rs + i] * fb0 + bp[rs + 3 + i] * fb1 + bp[rs + 6 + i] * fb2
+        out_w[3 + i] = w_meas[3 + i] + bp[rs + i] * mb0 + bp[rs + 3 + i] * mb1 + bp[rs + 6 + i] * mb2
 
-    def step(k):
-        t = k * dt
-        code = 0
-        got = False
-        health.fill(row, i_health, k)
-        # ticks the executive skipped (overruns, stalls): the virtual bodies never lose time either;
-        # each runs here with the held sample (recorded, not sent)
-        for kc in range(st["steps"], k):
-            if kc > 0:
-                record(kc, 0)
-            if kc < s.n_steps and not st["frozen"]:
-                integrate(kc, kc * dt)
-            st["caught_up"] += 1
-        if k > 0:
-            if lockstep:
-                m = rx.wait_seq(k - 1)
-                if m is None:
-                    log.add(t, f"lockstep: no sensor sample for tick {k - 1}")
-                    finish(k, t, -2, "lockstep timeout (sensor sample)")
-                    return
-            else:
-                m = rx.poll()
-                if rx.tripped and not st["frozen"]:
-                    st["frozen"] = True
-                    st["t_freeze"] = t
-                    log.add(t, f"sensor link: no valid sample for {rx.watchdog_periods} periods; bodies frozen")
-            if m is not None:  # its values are in w_meas, rig_p, rig_R, rel already
-                got = True
-                code = int(v[1])
-                t_origin[0] = m.t_origin_ns
-                bad = not all_finite(w_meas)
-                sat = (int(v[2]) & SAT_ANY) != 0
-                if (bad or sat) and not st["frozen"]:
-                    st["frozen"] = True
-                    st["t_freeze"] = t
-                    log.add(t, "sensor: NaN sample; bodies frozen" if bad else "sensor: saturated sample; bodies frozen")
-            # the energy observer and the row of tick k-1 (the in-process loop's order)
-            if got and st["active"] and not st["frozen"]:
-                st["e_loop"] += U.loop_power(s.bp, w.ws, w_corr, rel) * dt
-            record(k, code)
-            if code != 0:
-                finish(k, t, code, f"rig end code {code}")
-                return
-        if k == s.n_steps:
-            finish(k, t, 0, "completed")
-            return
-        if st["frozen"]:
-            for i in range(6):
-                tw[i] = 0.0
-            send(k, t, STATE_FROZEN, 0)
+
+@njit(cache=True, _nrt=False, fastmath=False)
+def dcu_tick(m, d, k, t):
+    """One DCU tick k at time t (s): d.w_meas (6,) the sensor sample in; d.q, d.twist (6,) the
+    location and the plate twist out; d.w_used (6,) the wrench applied (after force correction);
+    d.dst the trigger state. Before the trigger the bodies follow the planner (m.plan_q[k],
+    m.plan_twist[k], the last entry past its end). Returns True if the DCU is active."""
+    dst = d.dst
+    w_meas = d.w_meas
+    hp = m.hil
+    kp = k if k < m.plan_q.shape[0] else m.plan_q.shape[0] - 1
+    f = math.sqrt(w_meas[0] ** 2 + w_meas[1] ** 2 + w_meas[2] ** 2)
+    in_contact = f >= hp[HP_TRIGGER]
+    dst[DST_IN_CONTACT] = 1.0 if in_contact else 0.0
+    if dst[DST_ACTIVE] == 0.0:
+        dcu_start(m, d, m.plan_q[kp], m.plan_twist[kp])
+        if in_contact:
+            dst[DST_ACTIVE] = 1.0
+            dst[DST_T_TRIGGER] = t
         else:
-            active = integrate(k, t)
-            if not active and k >= n_plan - 1:
-                finish(k, t, END_NO_CONTACT, "no first touch: the approach ran out without contact")
-                return
-            if not all_finite(x):
-                finish(k, t, -1, "state became non-finite (NaN/inf)")
-                return
-            send(k, t, STATE_TRACKING, 0)
-        st["steps"] = k + 1
-        st["t_last_tick"] = t
+            for i in range(6):
+                d.q[i] = m.plan_q[kp, i]
+                d.twist[i] = m.plan_twist[kp, i]
+                d.w_used[i] = w_meas[i]
+            return False
+    if hp[HP_COMP] == COMP_FORCE_CORRECTION and in_contact:
+        relative_kinematics(m.dynamics, m.body, d.x, d.ws, d.wm)
+        force_correction(m, d, w_meas, d.w_used)
+    else:
+        for i in range(6):
+            d.w_used[i] = w_meas[i]
+    dcu_step(m, d, d.w_used, d.q)
+    plate_twist(m.body, d.ws, d.twist)
+    return True
 
-    ex = unit_executive(dt, s.n_steps + 1, lockstep, t0, rt_priority, health)
-    summary = run_unit(ex, step, rec, pub)
-    write_json(final_path, {"unit": "dcu", "end": st, "executive": _timing(summary), "dst": dst.tolist(),
-                            "links": {"sample": rx.stats(), "location_injected": inject.stats()}, "faults": log.faults})
-    return 0
+
+@njit(cache=True, _nrt=False, fastmath=False)
+def loop_power(m, d, rel):
+    """The power the wrench the DCU applied (d.w_used, at the sensor in S) delivers through the
+    loop's error: moved to B, times the virtual minus the actual relative twist of B (d.ws: the
+    DCU's kinematics after its step; ``rel`` (12,): the rig's relative state, v_GB_G at [3:6],
+    w_GB_G at [6:9]). The energy observer ``E_loop`` integrates it (docs/hil.md)."""
+    ws = d.ws
+    g = W_RGB
+    R = (ws[g], ws[g + 1], ws[g + 2], ws[g + 3], ws[g + 4], ws[g + 5], ws[g + 6], ws[g + 7], ws[g + 8])
+    F, M = sensor_to_body(m.body, R, d.w_used)
+    dp = 0.0
+    for i in range(3):
+        dp += F[i] * (ws[W_VGB + i] - rel[3 + i]) + M[i] * (ws[W_WGB + i] - rel[6 + i])
+    return dp

@@ -10,7 +10,6 @@
   const LEG_ACT = [0, 1, 2, 3, 4, 5].map((i) => "leg_act_" + i);
   const TIMING = [["wake_latency", "wake latency"], ["compute", "compute time"], ["e2e_delay", "end-to-end delay"]];
   const UNIT_TO_US = { _ns: 1e-3, _us: 1, _ms: 1e3, _s: 1e6 };
-  const CAPTURED_PHASES = ["captured", "cushioning_aligning", "aligned"];
   const DCU_STATES = ["tracking", "frozen", "done"];
   const LINK_RE = /^link_(.+?)_(received|accepted|lost|duplicated|late|stale|rejected)$/;
   const VIEW_PREFIX = "_view_";
@@ -270,11 +269,11 @@
       const ev = lastEvent("phase");
       if (ev) phase = String(ev.phase || ev.name || "");
     }
-    setCard("phase", phase || "—", phase && ["bounced_off", "escaped", "out_of_stroke"].includes(phase) ? "bad" : "");
+    setCard("phase", phase || "—", phase && (h.failure_phases || []).includes(phase) ? "bad" : "");
     $("phase-sub").textContent = num(v.phase) !== null ? "phase = " + fmt(v.phase) : "";
     let cap = null;
     if (num(v.captured) !== null) cap = v.captured >= 0.5;
-    else if (phase) cap = CAPTURED_PHASES.includes(phase);
+    else if (phase) cap = (h.captured_phases || []).includes(phase);
     setCard("capture", cap === null ? "—" : cap ? "captured" : "not captured", cap ? "ok" : "");
     $("capture-sub").textContent = num(v.latch_closure) !== null ? "latch closure " + fmt(v.latch_closure * 100, 3) + " %" : "";
     if (num(v.platform_state) !== null) {

@@ -23,38 +23,36 @@ import socket
 import subprocess
 import sys
 import time
+import urllib.request
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-READY_TIMEOUT_S = 120.0
+from sdhs.config.loader import scenario_yaml
+from sdhs.distributed.dcu import warm_dcu
+from sdhs.distributed.rig import rig_mechanism_columns, warm_rig
+from sdhs.distributed.scu import warm_scu
+from sdhs.distributed.unit import READY_TIMEOUT_S
+from sdhs.dynamics import outputs
+from sdhs.loops import hil as hil_loop
+from sdhs.loops.result import END_KILLED, END_LOCKSTEP_TIMEOUT, RunResult, end_reason
+from sdhs.loops.summary import failure_of, summarize
+from sdhs.mechanism import types as mechanism_types
+from sdhs.model import Model, build_model, make_data, platform_of
+from sdhs.telemetry.results import SCENARIO_FILE, write_results
+from sdhs.telemetry.recorder import read_stream_file
+
 STOP_GRACE_S = 5.0
 
-#: The SCU's and the rig's bound on ticks beyond the scenario's steps (they normally end on the
-#: DCU's "done" flag, which travels with the location and the command).
-EXTRA_TICKS = 3000
 
-
-# ---- shared by the units -------------------------------------------------------------------
-
-
-def unit_system(scenario_path):
-    """(System, HilSetup) from a resolved scenario YAML: every unit builds the same arrays."""
-    from sdhs.config.loader import load_scenario
-    from sdhs.loops.hil import build_hil
-    from sdhs.system import build_system
-
-    spec = load_scenario(str(scenario_path))
-    system = build_system(spec)
-    return system, build_hil(system)
+SUPERVISE_POLL_S = 0.05  #: the supervisor checks its units this often during a run
+GO_LEAD_NS = 200_000_000  #: 'go T0': tick 0 this long after the supervisor sends it
 
 
 def wait_for_monitor_client(url: str, timeout_s: float) -> bool:
     """Block until a browser is connected to the monitor at ``url`` (its /status.json lists a
     client) or ``timeout_s`` passes; True if one is."""
-    import urllib.request
-
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         try:
@@ -65,11 +63,6 @@ def wait_for_monitor_client(url: str, timeout_s: float) -> bool:
             pass
         time.sleep(0.1)
     return False
-
-
-SUPERVISE_POLL_S = 0.05  #: the supervisor checks its units this often during a run
-GO_LEAD_NS = 200_000_000  #: 'go T0': tick 0 this long after the supervisor sends it
-UNIT_SETUP_NS = 50_000_000  #: a unit wakes this long before its tick 0 to set up its executive (OS tuning, memory lock)
 
 
 def host_steal_s() -> float | None:
@@ -83,89 +76,12 @@ def host_steal_s() -> float | None:
         return None
 
 
-def unit_executive(dt: float, n_ticks: int, lockstep: bool, t0_ns: int, rt_priority: int, health):
-    """A unit's executive: ``afap`` in lockstep (the waits are in the step), else realtime with
-    tick 0 at the absolute time ``t0_ns`` (the unit's phase) and, for ``rt_priority`` > 0,
-    SCHED_FIFO at that priority, /dev/cpu_dma_latency held at 0 (idle CPUs poll, so a unit
-    wakes with warm caches) and its memory locked as it is touched (mlockall with MCL_ONFAULT:
-    nothing the loop uses can be paged out); what the OS refuses is reported in its summary; ``health``
-    (:class:`sdhs.units.health.UnitHealth`) reads its per-tick record."""
-    from sdhs.realtime.executive import Executive, ExecutiveConfig
-    from sdhs.realtime.os_tuning import OsTuning
-
-    tuning = OsTuning() if lockstep or rt_priority <= 0 else OsTuning(fifo_priority=int(rt_priority), cpu_dma_latency_us=0,
-                                                                       mlockall=True, mlock_on_fault=True)
-    cfg = ExecutiveConfig(period_ns=int(round(dt * 1e9)), pacing="afap" if lockstep else "realtime",
-                          start_at_ns=None if lockstep else t0_ns, freeze_gc=False, os_tuning=tuning)
-    ex = Executive(cfg, n_ticks)
-    health.bind(ex)
-    return ex
-
-
-def run_unit(ex, step, *resources) -> dict:
-    """Run a unit's executive with its step; close its resources (recorder, publisher) however
-    the run ends, so the recording stays readable."""
-    try:
-        return ex.run(step)
-    finally:
-        for r in resources:
-            r.close()
-
-
-def parse_address(text: str, field_name: str) -> tuple[str, int]:
-    """'HOST:PORT' -> (host, port); ValueError naming the option."""
-    host, sep, port = str(text).rpartition(":")
-    if not sep or not host:
-        raise ValueError(f"{field_name}: expected HOST:PORT (got {text!r})")
-    try:
-        p = int(port)
-    except ValueError:
-        raise ValueError(f"{field_name}: port must be an integer (got {port!r})") from None
-    if not 0 < p < 65536:
-        raise ValueError(f"{field_name}: port must be 1..65535 (got {p})")
-    return host, p
-
-
-def bind_udp(host: str, port: int) -> socket.socket:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-    s.bind((host, port))
-    return s
-
-
-def wait_go(wait: bool, timeout_s: float = READY_TIMEOUT_S) -> int:
-    """Print 'ready' and, if ``wait``, block (bounded) for 'go T0_NS' on stdin; returns T0 (monotonic ns)."""
-    print("ready", flush=True)
-    if not wait:
-        return time.monotonic_ns() + 10_000_000
-    r, _, _ = select.select([sys.stdin], [], [], timeout_s)
-    if not r:
-        raise TimeoutError("no 'go' from the supervisor")
-    line = sys.stdin.readline().split()
-    if len(line) != 2 or line[0] != "go":
-        raise RuntimeError(f"unexpected start line {line!r}")
-    return int(line[1])
-
-
-def sleep_until_ns(t_ns: int) -> None:
-    while True:
-        left = t_ns - time.monotonic_ns()
-        if left <= 0:
-            return
-        time.sleep(min(left / 1e9, 0.05))
-
-
-def write_json(path, data) -> None:
-    p = Path(path)
-    tmp = p.with_suffix(".tmp")
-    tmp.write_text(json.dumps(data, indent=1, default=float))
-    os.replace(tmp, p)
-
-
 # ---- the supervisor ------------------------------------------------------------------------
 
 
 def free_udp_ports(n: int, host: str = "127.0.0.1") -> list[int]:
+    """``n`` distinct UDP ports on ``host`` that the OS reports free (bound at once, then released:
+    another process may take one before a unit binds it)."""
     socks = []
     try:
         for _ in range(n):
@@ -180,6 +96,9 @@ def free_udp_ports(n: int, host: str = "127.0.0.1") -> list[int]:
 
 @dataclass
 class HilRunOutcome:
+    """A distributed run's outcome: its summary (summary.json), the results folder, the failure
+    text (None if the run passed), a one-line headline and the units' exit codes by name."""
+
     summary: dict
     out_dir: Path
     failure: str | None
@@ -232,26 +151,17 @@ def run_distributed(spec, out_dir: Path, pacing: str = "lockstep", faults: list[
                     monitor: bool = False, host: str = "127.0.0.1", quiet: bool = True, rt_priority: int = 0,
                     monitor_wait_s: float = 0.0) -> HilRunOutcome:
     """Run a scenario (a validated Scenario) through the three unit processes; write the results folder."""
-    from sdhs.config.loader import scenario_yaml
-    from sdhs.loops.hil import build_hil
-    from sdhs.system import build_system
-
     faults = list(faults or [])
     out_dir = Path(out_dir)
     units_dir = out_dir / "units"
     units_dir.mkdir(parents=True, exist_ok=True)
-    scen_path = out_dir / "scenario.yaml"
+    scen_path = out_dir / SCENARIO_FILE
     scen_path.write_text(scenario_yaml(spec))
     # build here first: compiles (and caches) the kernels once, and gives row 0 and the summary
-    system = build_system(spec)
-    hs = build_hil(system)
-    from sdhs.units.dcu import warm_dcu
-    from sdhs.units.rig import warm_rig
-    from sdhs.units.scu import warm_scu
-
+    m = build_model(spec, hil=True)
     for warm in (warm_dcu, warm_scu, warm_rig):  # one compile here, then the units load the cache
-        warm(system, hs)
-    initial_row(system, hs)
+        warm(m)
+    initial_row(m)
     ports = free_udp_ports(7, host)
     p_rig, p_dcu, p_scu, p_status, pub_dcu, pub_scu, pub_rig = ports
     fault_args = []
@@ -275,8 +185,7 @@ def run_distributed(spec, out_dir: Path, pacing: str = "lockstep", faults: list[
                                "--publish-port", str(pub_dcu), *fault_args], units_dir / "dcu.log")
         _wait_ready(procs, READY_TIMEOUT_S)
         if monitor:
-            from sdhs.monitor import start_monitor_process
-
+            from sdhs.monitor import start_monitor_process  # the monitor is a layer above
             from sdhs.monitor.server import CHILD_NICE
 
             # units under SCHED_FIFO preempt it anyway; without that, a lower priority protects them
@@ -327,7 +236,7 @@ def run_distributed(spec, out_dir: Path, pacing: str = "lockstep", faults: list[
     wall = time.monotonic() - t_start
     steal1 = host_steal_s()
     steal = steal1 - steal0 if steal0 is not None and steal1 is not None else None
-    return merge_run(system, hs, out_dir, pacing, faults, codes, killed, wall, steal)
+    return merge_run(m, out_dir, pacing, faults, codes, killed, wall, steal)
 
 
 # ---- merging the units' recordings ---------------------------------------------------------
@@ -335,8 +244,6 @@ def run_distributed(spec, out_dir: Path, pacing: str = "lockstep", faults: list[
 
 def _read_unit(units_dir: Path, name: str):
     """(columns dict of arrays or None, final json or None): tolerant of a killed unit."""
-    from sdhs.telemetry.recorder import read_stream_file
-
     rows = None
     try:
         t = read_stream_file(units_dir / f"{name}.arrows")
@@ -351,30 +258,10 @@ def _read_unit(units_dir: Path, name: str):
     return rows, final
 
 
-def initial_row(system, hs) -> np.ndarray:
+def initial_row(m: Model) -> np.ndarray:
     """Row 0 of the HIL telemetry, as the in-process driver writes it."""
-    from sdhs.dynamics import layout as L
-    from sdhs.dynamics import outputs as O
-    from sdhs.loops.hil import NCOL_HIL, _row
-    from sdhs.units import kernels as U
-
-    s, plat = system, hs.platform
-    row = np.zeros(NCOL_HIL)
-    x = np.zeros(L.NX)
-    x[L.AUX :] = s.mech.aux0
-    aux = s.mech.aux0.copy()
-    md = s.mech.md0.copy()
-    rig = np.zeros(U.NRIG)
-    rig[U.RIG_LEGS : U.RIG_LEGS + 6] = plat.home_legs
-    rig_p = np.array(plat.home_p_GP_G, dtype=float)
-    rig_R = np.array(plat.home_R_GP, dtype=float)
-    rws = np.zeros(U.NRWS)
-    U.plate_to_relative(s.bp, rig_p, rig_R, np.zeros(6), rws[U.RWS_REL : U.RWS_REL + 12])
-    w = O.Workspace()
-    U.dcu_start(s.bp, hs.hp, x, hs.q_plan[0], hs.tw_plan[0], s.bp[L.M_A], s.bp[L.M_B], w.wm, w.ws)
-    _row(s.model, s.bp, s.mech.mtype, s.mech.mp, md, aux, x, np.zeros(6), 0.0, rig, rig_p, rig_R, rws,
-         np.array(hs.q_plan[0], dtype=float), np.array(plat.home_legs, dtype=float),
-         0.0, 0.0, 0.0, w.kbuf, w.xt, w.ws, w.wm, w.mws, w.xi, w.out, row)
+    row = np.zeros(hil_loop.NCOL_HIL)
+    hil_loop.hil_initial(m, make_data(m), row)
     return row
 
 
@@ -387,21 +274,17 @@ def _by_tick(rows, k):
     return max(i, 0)
 
 
-def merge_rows(system, hs, dcu, scu, rig) -> np.ndarray:
+def merge_rows(m: Model, dcu, scu, rig) -> np.ndarray:
     """The in-process HIL loop's telemetry (n_rows, NCOL_HIL) from the three units' rows."""
-    from sdhs.dynamics import outputs as O
-    from sdhs.loops import hil as H
-    from sdhs.units.rig import rig_mechanism_columns
-
-    diss_names, tel_names = rig_mechanism_columns(system.mech)
+    diss_names, tel_names = rig_mechanism_columns(m)
     n = 0 if dcu is None else len(dcu["k"])
-    data = np.zeros((n + 1, H.NCOL_HIL))
-    data[0] = initial_row(system, hs)
+    data = np.zeros((n + 1, hil_loop.NCOL_HIL))
+    data[0] = initial_row(m)
     if n:
-        for i, name in enumerate(O.BASE_COLUMNS):
+        for i, name in enumerate(outputs.BASE_COLUMNS):
             data[1:, i] = dcu[name]
-        data[1:, H.H_ELOOP] = dcu["E_loop"]
-        data[1:, H.H_ACTIVE] = dcu["dcu_active"]
+        data[1:, hil_loop.H_ELOOP] = dcu["E_loop"]
+        data[1:, hil_loop.H_ACTIVE] = dcu["dcu_active"]
     for j in range(n):
         k = int(dcu["k"][j])
         r = data[j + 1]
@@ -409,34 +292,34 @@ def merge_rows(system, hs, dcu, scu, rig) -> np.ndarray:
         if ir is not None:
             ediss = 0.0
             for i, name in enumerate(diss_names):
-                r[O.C_DISS + i] = rig[name][ir]
+                r[outputs.C_DISS + i] = rig[name][ir]
                 ediss += rig[name][ir]
             stored = rig["stored"][ir]
-            r[O.C_EKIN + 1] = stored
-            r[O.C_EKIN + 2] = ediss
-            r[O.C_EKIN + 3] = r[O.C_EKIN] + stored + ediss
+            r[outputs.C_ESTORED] = stored
+            r[outputs.C_EDISS] = ediss
+            r[outputs.C_ETOTAL] = r[outputs.C_EKIN] + stored + ediss
             for i, name in enumerate(tel_names):
-                r[O.C_TEL + i] = rig[name][ir]
+                r[outputs.C_TEL + i] = rig[name][ir]
             for i in range(6):
-                r[H.H_LACT + i] = rig[f"leg_act_{i}"][ir]
+                r[hil_loop.H_LACT + i] = rig[f"leg_act_{i}"][ir]
             for i, a in enumerate("xyz"):
-                r[H.H_WTRUE + i] = rig[f"F_S_S_true_{a}"][ir]
-                r[H.H_WTRUE + 3 + i] = rig[f"M_S_S_true_{a}"][ir]
-                r[H.H_QACT + i] = rig[f"p_GP_G_act_{a}"][ir]
+                r[hil_loop.H_WTRUE + i] = rig[f"F_S_S_true_{a}"][ir]
+                r[hil_loop.H_WTRUE + 3 + i] = rig[f"M_S_S_true_{a}"][ir]
+                r[hil_loop.H_QACT + i] = rig[f"p_GP_G_act_{a}"][ir]
             for i, a in enumerate(("alpha", "beta", "gamma")):
-                r[H.H_QACT + 3 + i] = rig[f"phi_act_{a}"][ir]
-            r[H.H_FLAGS + 1] = rig["servo_flags"][ir]
-            r[H.H_FLAGS + 2] = rig["sensor_flags"][ir]
+                r[hil_loop.H_QACT + 3 + i] = rig[f"phi_act_{a}"][ir]
+            r[hil_loop.H_FLAGS + 1] = rig["servo_flags"][ir]
+            r[hil_loop.H_FLAGS + 2] = rig["sensor_flags"][ir]
         iscu = _by_tick(scu, k)
         if iscu is not None:
             for i in range(6):
-                r[H.H_QCMD + i] = scu[f"q_cmd_{i}"][iscu]
-                r[H.H_LCMD + i] = scu[f"leg_cmd_{i}"][iscu]
-            r[H.H_FLAGS] = scu["limiter_flags"][iscu]
+                r[hil_loop.H_QCMD + i] = scu[f"q_cmd_{i}"][iscu]
+                r[hil_loop.H_LCMD + i] = scu[f"leg_cmd_{i}"][iscu]
+            r[hil_loop.H_FLAGS] = scu["limiter_flags"][iscu]
     return data
 
 
-def _platform_check(hs, rig) -> dict:
+def _platform_check(m: Model, rig) -> dict:
     """The platform's safety figures of a run from the rig's rows.
 
     ``within_stroke``: every applied leg command inside the command stroke (the limiter's
@@ -446,8 +329,9 @@ def _platform_check(hs, rig) -> dict:
     excursion is what the margin to the end stops is for, and it is reported
     (``leg_beyond_stroke_m``, 0 if none) rather than judged unsafe.
     """
-    lim = hs.platform.limits
-    servo = hs.platform.servo
+    plat = platform_of(m)
+    lim = plat.limits
+    servo = plat.servo
     if rig is None or len(rig["k"]) == 0:
         return {"rows": 0}
     legs = np.stack([rig[f"leg_act_{i}"] for i in range(6)], axis=1)
@@ -473,40 +357,37 @@ def _platform_check(hs, rig) -> dict:
         "leg_beyond_stroke_m": beyond,
         "within_stroke": cmds_ok and legs_ok,
         "final_legs_m": [float(v) for v in legs[-1]],
-        "home_legs_m": [float(v) for v in hs.platform.home_legs],
+        "home_legs_m": [float(v) for v in plat.home_legs],
     }
 
 
-def merge_run(system, hs, out_dir: Path, pacing: str, faults: list[dict], codes: dict, killed, wall: float,
+def merge_run(m: Model, out_dir: Path, pacing: str, faults: list[dict], codes: dict, killed, wall: float,
               host_steal: float | None = None) -> HilRunOutcome:
-    from sdhs.loops.hil import END_FK, END_NO_CONTACT, HIL_COLUMNS, hil_summary
-    from sdhs.dynamics import outputs as O
-    from sdhs.runner import RunResult, end_reason, failure_of, summarize
-    from sdhs.telemetry.parquet import write_telemetry
+    """Merge the units' recordings and final reports in ``out_dir/units`` into the results folder
+    ``out_dir`` (telemetry in the in-process HIL loop's columns, summary with its ``distributed``
+    section, faults, alarms, verdict) and return the outcome.
 
+    ``codes``: the units' exit codes by name; ``killed``: time (s after tick 0) the DCU was
+    killed, or None; ``wall``: the run's wall time (s); ``host_steal``: CPU time (s) the
+    hypervisor took during the run, or None. A killed unit's missing rows or report are tolerated.
+    """
     units_dir = Path(out_dir) / "units"
     dcu, dcu_f = _read_unit(units_dir, "dcu")
     scu, scu_f = _read_unit(units_dir, "scu")
     rig, rig_f = _read_unit(units_dir, "rig")
-    s = system
-    data = merge_rows(s, hs, dcu, scu, rig)
-    cols = O.column_names(s.mech.diss_names, s.mech.tel_names) + list(HIL_COLUMNS)
+    data = merge_rows(m, dcu, scu, rig)
+    cols = hil_loop.hil_columns(m)
     dcu_end = (dcu_f or {}).get("end", {})
-    code = int(dcu_end.get("code", -3 if dcu_f is None else 0))
+    code = int(dcu_end.get("code", END_KILLED if dcu_f is None else 0))
     steps = int(dcu_end.get("steps", int(dcu["k"][-1]) + 1 if dcu is not None and len(dcu["k"]) else 0))
-    reasons = dict(s.mech.info.get("end_reasons", {}))
-    reasons[END_NO_CONTACT] = "no first touch: the approach ran out without contact"
-    for st_code, text in {1: "not converged", 2: "singular", 3: "no descent", 4: "bad input"}.items():
-        reasons[END_FK + st_code] = f"platform forward kinematics failed ({text})"
-    reasons[-2] = "lockstep timeout"
-    reasons[-3] = "the DCU ended without its final report (killed)"
-    md = np.array(rig_f["md"]) if rig_f else s.mech.md0.copy()
-    dst = np.array(dcu_f["dst"]) if dcu_f else np.zeros(9)
-    res = RunResult(s, cols, data, steps, code, end_reason(code, reasons), wall,
-                    {"md": md, "x": None, "dst": dst, "hil": hs, "e_loop": float(dcu_end.get("e_loop", 0.0))})
+    kind = mechanism_types.by_code(m.mech_code)
+    md = np.array(rig_f["md"]) if rig_f else m.md0.copy()
+    dst = np.array(dcu_f["dst"]) if dcu_f else make_data(m).dst
+    res = RunResult(m, cols, data, steps, code, end_reason(code, kind.end_reasons), wall,
+                    {"md": md, "x": None, "dst": dst, "e_loop": float(dcu_end.get("e_loop", 0.0))})
     summary = summarize(res)
     summary["loop"] = "distributed"
-    summary["hil"] = hil_summary(res)
+    summary["hil"] = hil_loop.hil_summary(res)
     all_faults = []
     for f in (dcu_f, scu_f, rig_f):
         if f:
@@ -515,7 +396,7 @@ def merge_run(system, hs, out_dir: Path, pacing: str, faults: list[dict], codes:
         all_faults.append({"t": killed, "source": "supervisor", "reason": "injected: DCU process killed"})
     all_faults.sort(key=lambda f: f["t"])
     alarms = sorted([dict(a, severity=1) for f in (dcu_f, scu_f, rig_f) if f for a in f.get("alarms", [])], key=lambda a: a["t"])
-    plat = _platform_check(hs, rig)
+    plat = _platform_check(m, rig)
     scu_end = (scu_f or {}).get("end", {})
     links = {
         "sample_rig_to_dcu": {"sent": int((rig_f or {}).get("end", {}).get("ticks", 0)), **((dcu_f or {}).get("links", {}).get("sample", {}))},
@@ -566,9 +447,10 @@ def merge_run(system, hs, out_dir: Path, pacing: str, faults: list[dict], codes:
     summary["verdict"] = verdict
     summary["failure"] = failure
     out_dir = Path(out_dir)
-    write_telemetry(out_dir / "telemetry.parquet", cols, data, {"scenario": s.scenario.name, "loop": "distributed"})
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
+    name = summary["name"]
+    write_results(out_dir, m.source.tobytes().decode(), cols, data, summary,
+                  {"scenario": name, "loop": "distributed", "mechanism": mechanism_types.by_code(m.mech_code).name})
     lk = links["location_dcu_to_scu"]
-    headline = (f"{s.scenario.name}: distributed {pacing}, {steps} ticks in {wall:.2f} s wall, {res.end_reason}; "
+    headline = (f"{name}: distributed {pacing}, {steps} ticks in {wall:.2f} s wall, {res.end_reason}; "
                 f"location link lost {lk.get('lost', 0)}, faults {len(all_faults)}; verdict: {verdict}")
     return HilRunOutcome(summary, out_dir, failure, headline, codes)

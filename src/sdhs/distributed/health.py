@@ -18,12 +18,7 @@ assignments per tick, nothing allocated.
 
 from __future__ import annotations
 
-TIMING_COLUMNS = ["wake_latency_ns", "compute_ns", "cpu_ns", "overruns", "ticks_skipped"]
-LINK_COUNTERS = ("received", "accepted", "lost", "duplicated", "late", "stale", "rejected")
-
-
-def health_columns(link_names) -> list[str]:
-    return TIMING_COLUMNS + [f"link_{n}_{c}" for n in link_names for c in LINK_COUNTERS]
+from sdhs.net.sequence import health_columns
 
 
 class UnitHealth:

@@ -1,0 +1,142 @@
+"""A run's summary (summary.json): duration, timing, energy budget, momentum, docking figures of merit."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sdhs.dynamics import bodies
+from sdhs.dynamics import outputs
+from sdhs.loops.result import END_NONFINITE, END_OK, RunResult
+from sdhs.mechanism import types as mechanism_types
+from sdhs.model import scenario_of
+
+
+def _norm3(cols, name, data):
+    i = cols.index(f"{name}_x")
+    return np.sqrt((data[:, i : i + 3] ** 2).sum(axis=1))
+
+
+def settling_time(t: np.ndarray, force: np.ndarray, t_from: float, band: float) -> float | None:
+    """Time after t_from from which |force| stays below band until the end (None if never)."""
+    after = t >= t_from
+    if not after.any():
+        return None
+    outside = np.nonzero(after & (np.abs(force) > band))[0]
+    if outside.size == 0:
+        return 0.0
+    last = outside[-1]
+    if last + 1 >= t.size:
+        return None
+    return float(t[last + 1] - t_from)
+
+
+def docking_summary(kind, md: np.ndarray, columns: list[str], data: np.ndarray, end_code: int) -> dict:
+    """The mechanism section of summary.json: peaks for every type; for a type with phases (its
+    registry record) the final phase, the events' times, capture, extrema and settling."""
+    out: dict = {"type": kind.name}
+    t = data[:, columns.index("t")]
+    F = _norm3(columns, "F_S_S", data)
+    M = _norm3(columns, "M_S_S", data)
+    out["peak_force_N"] = float(F.max())
+    out["peak_torque_Nm"] = float(M.max())
+    out["peak_force_time_s"] = float(t[int(F.argmax())])
+    if not kind.phases:
+        return out
+    times = {}
+    for name, slot in kind.event_slots.items():
+        v = float(md[slot])
+        times[name] = v if v >= 0.0 else None
+    phase = int(md[kind.phase_slot])
+    out["phase_names"] = list(kind.phases)
+    out["final_phase"] = kind.phases[phase]
+    out["phase_times"] = times
+    out["captured"] = times.get("captured") is not None
+    out["capture_time_s"] = times.get("captured")
+    out["first_contact_s"] = times.get("contact")
+    units = {c.name: c.unit for c in kind.columns}
+    for name in kind.extrema:
+        if name in columns:
+            v = data[:, columns.index(name)]
+            out[f"max_{name}_{units[name]}"] = float(v.max())
+            out[f"min_{name}_{units[name]}"] = float(v.min())
+    if out["captured"]:
+        out["settling_time_s"] = settling_time(t, F, times["captured"], band=0.02 * out["peak_force_N"])
+        out["settling_band_N"] = 0.02 * out["peak_force_N"]
+    else:
+        out["settling_time_s"] = None
+    out["failure"] = kind.end_reasons.get(end_code) if end_code in kind.failures else None
+    return out
+
+
+def _vec(a) -> list[float]:
+    return [float(v) for v in a]
+
+
+def summarize(r: RunResult, startup_s: float | None = None) -> dict:
+    """The summary of a run (summary.json; docs/telemetry.md lists its keys)."""
+    m = r.model
+    spec = scenario_of(m)
+    kind = mechanism_types.by_code(m.mech_code)
+    first, last = r.data[0], r.data[-1]
+    c = r.columns.index
+    e0_kin, e0_st = float(first[c("E_kin")]), float(first[c("E_stored")])
+    e1_kin, e1_st = float(last[c("E_kin")]), float(last[c("E_stored")])
+    diss = {}
+    for i, name in enumerate(kind.dissipation):
+        diss[name] = float(last[outputs.C_DISS + i] - first[outputs.C_DISS + i])
+    e_in = e0_kin + e0_st
+    residual = e_in - (e1_kin + e1_st + sum(diss.values()))
+    P0, P1 = first[outputs.C_PN : outputs.C_PN + 3], last[outputs.C_PN : outputs.C_PN + 3]
+    L0, L1 = first[outputs.C_LN : outputs.C_LN + 3], last[outputs.C_LN : outputs.C_LN + 3]
+    # linear momentum drift relative to the sum of the bodies' momentum magnitudes at t0
+    vA, vB = first[c("v_NA_N_x") : c("v_NA_N_x") + 3], first[c("v_NB_N_x") : c("v_NB_N_x") + 3]
+    p_scale = max(m.body[bodies.M_A] * np.linalg.norm(vA) + m.body[bodies.M_B] * np.linalg.norm(vB), 1e-300)
+    l_scale = max(np.linalg.norm(L0), 1e-300)
+    t_sim = r.steps * m.dt
+    out = {
+        "name": spec.name,
+        "loop": "ideal",
+        "model": spec.run.model,
+        "integrator": spec.run.integrator,
+        "step_s": m.dt,
+        "duration_s": t_sim,
+        "steps": r.steps,
+        "rows": int(r.data.shape[0]),
+        "end": {"code": int(r.end_code), "reason": r.end_reason, "completed": r.end_code == END_OK},
+        "wall_time_s": r.wall_s,
+        "realtime_factor": t_sim / r.wall_s if r.wall_s > 0 else None,
+        "us_per_step": 1e6 * r.wall_s / r.steps if r.steps else None,
+        "energy": {
+            "initial_kinetic_J": e0_kin,
+            "initial_stored_J": e0_st,
+            "final_kinetic_J": e1_kin,
+            "final_stored_J": e1_st,
+            "dissipated_J": diss,
+            "residual_J": residual,
+            "residual_rel": residual / e_in if e_in > 0 else None,
+        },
+        "momentum": {
+            "P_N_initial": _vec(P0),
+            "P_N_final": _vec(P1),
+            "L_N_initial": _vec(L0),
+            "L_N_final": _vec(L1),
+            "P_drift_rel": float(np.linalg.norm(P1 - P0) / p_scale),
+            "L_drift_rel": float(np.linalg.norm(L1 - L0) / l_scale),
+        },
+    }
+    out["mechanism"] = docking_summary(kind, r.extra["md"], r.columns, r.data, r.end_code)
+    if startup_s is not None:
+        out["startup_s"] = startup_s
+    return out
+
+
+def failure_of(r: RunResult, summary: dict) -> str | None:
+    """Why the run failed its requirements (exit code 1), or None."""
+    kind = mechanism_types.by_code(r.model.mech_code)
+    if r.end_code == END_NONFINITE:
+        return r.end_reason
+    if r.end_code in kind.failures:
+        return f"docking failed: {r.end_reason} at t = {r.steps * r.model.dt:.3f} s"
+    if scenario_of(r.model).run.require_capture and not summary.get("mechanism", {}).get("captured", False):
+        return f"no capture within {r.steps * r.model.dt:.3f} s (run.require_capture is set)"
+    return None
