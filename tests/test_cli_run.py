@@ -60,6 +60,11 @@ BAD = [
     ({"mechanism": {"type": "link", "stiffness": 1.0, "attach_active": [0, 0, 0], "attach_passive": [0, 0], "colour": 1}}, "mechanism"),
     ({"bogus_key": 1}, "bogus_key"),
     ({"passive": {"initial": {"p_N": [1, 2]}}}, "passive.initial.p_N"),
+    ({"run": {"duration": float("inf")}}, "run.duration: Input should be a finite number"),
+    ({"passive": {"initial": {"v_N": [0.1, float("nan"), 0.0]}}}, "passive.initial.v_N.1: Input should be a finite number"),
+    ({"active": {"inertia": [[1, 0, 0], [0, float("inf"), 0], [0, 0, 1]]}}, "active.inertia.1.1"),
+    ({"run": {"duration": 1e9}}, "GiB, more than this machine's"),
+    ({"run": {"durration": 3.0, "step": -1.0}}, "run.durration: unknown key"),
 ]
 
 
@@ -158,3 +163,79 @@ def test_a_preset_name_wins_over_a_directory_of_that_name(tmp_path, monkeypatch)
 
     with pytest.raises(ScenarioError, match="file mine not found"):
         scenario_source("mine")
+
+
+def test_version_and_bare_commands_print_help(capsys):
+    import tomllib
+
+    import sdhs
+
+    assert main(["--version"]) == 0
+    pyproject = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())
+    assert capsys.readouterr().out.strip() == f"sdhs {pyproject['project']['version']}" == f"sdhs {sdhs.__version__}"
+    assert main([]) == 0
+    out = capsys.readouterr().out
+    assert "Usage:" in out and "--version" in out
+    for command in ("run", "hil", "scenario", "compare", "monitor"):
+        assert f"  {command} " in out, command
+    assert main(["scenario"]) == 0
+    out = capsys.readouterr().out
+    assert "Usage:" in out and "  list " in out and "  show " in out
+
+
+def test_a_telemetry_too_large_names_duration_and_record_every(tmp_path, free_flight, capsys):
+    free_flight["run"]["duration"] = 1e9
+    assert main(["run", str(write(tmp_path, free_flight)), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "run.duration" in err and "run.record_every" in err and "1e+12 telemetry rows" in err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("command", [["run", "free-flight-example"], ["hil", "free-flight-example"]])
+def test_a_bad_out_exits_2_before_running(tmp_path, capsys, command):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("keep me")
+    for out, needle in ((a_file, "is a file, not a folder"), (a_file / "sub", "lies under the file")):
+        assert main(command + ["--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("error: --out: ") and needle in err and err.count("\n") == 1
+    assert a_file.read_text() == "keep me"
+
+
+def test_compiling_is_announced_once_with_progress(capsys):
+    from numba import njit
+
+    from sdhs.cli.compiling import compile_notice
+
+    @njit(cache=False)
+    def twice(x):
+        return 2.0 * x
+
+    with compile_notice("this test"):
+        assert twice(1.5) == 3.0
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].startswith("compiling sdhs kernels for this machine, once (about") and "this test" in err[0]
+    assert any(line.startswith("  compiled ") and "twice" in line for line in err[1:-1])
+    assert err[-1].startswith("compiled 1 kernel in ")
+    with compile_notice("this test"):  # compiled already: nothing to say
+        assert twice(2.0) == 4.0
+    assert capsys.readouterr().err == ""
+
+
+def test_a_port_the_virtual_box_cannot_bind_names_its_option(capsys):
+    import errno
+    import socket
+
+    from sdhs.cli.commands_units import _bind_error
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        assert main(["rig", "--hold-wrench", "1,2,3,0,0,0", "--rdt-port", "0", "--http-port", str(port), "--duration", "0.2"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: --http-port: cannot bind TCP 127.0.0.1:{port}") and "in use" in err and err.count("\n") == 1
+    # as a normal user port 80 is refused (this suite may run as root, so the message is built directly)
+    denied = OSError(errno.EACCES, "rdt_server.http_port: cannot bind TCP 127.0.0.1:80 (Permission denied)")
+    line = _bind_error(denied, 49152, 80)
+    assert line.startswith("--http-port: cannot bind TCP 127.0.0.1:80") and "--http-port 8080" in line

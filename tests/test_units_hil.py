@@ -68,6 +68,8 @@ def test_lockstep_summary_links_and_exit(lockstep_run):
     assert p.returncode == 1, p.stderr.decode()
     assert "no capture" in summary["failure"]
     assert summary["faults"] == []
+    # figures and report as `sdhs run` writes them, failed run or not
+    assert (out / "report.html").is_file() and (out / "figures" / "fig7.png").is_file()
     links = summary["distributed"]["links"]
     for name in ("sample_rig_to_dcu", "location_dcu_to_scu", "command_scu_to_rig"):
         lk = links[name]

@@ -4,8 +4,8 @@ Every flat array a compiled kernel shares with another (a state vector, a parame
 telemetry row, a datagram's values) has one :class:`Layout`: its blocks in order, each with a
 name, a size, a unit, a frame and a description. Offsets are computed from it (blocks follow
 each other, no gaps unless a block says so), so they cannot overlap; the module constants the
-kernels index with are read from it (``P_S = PARAMS.at("S")``) and the documentation tables are
-made from it (:meth:`Layout.markdown`). The idea is MuJoCo's ``mjxmacro.h``: a layout is data.
+kernels index with are read from it (``XA_P = EXACT_STATE.at("p_NA_N")``) and the
+documentation tables are made from it (:meth:`Layout.markdown`). The idea is MuJoCo's ``mjxmacro.h``: a layout is data.
 
 Pure: no numba, no I/O.
 """

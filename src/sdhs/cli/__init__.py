@@ -28,7 +28,8 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point: exit 0 success, 1 run failed, 2 bad input (one line, no traceback)."""
     try:
         rv = app(args=argv, standalone_mode=False)
-    except _cx.NoArgsIsHelpError:
+    except _cx.NoArgsIsHelpError as e:  # bare `sdhs` or a bare command group: its help
+        print(e.ctx.get_help() if e.ctx is not None else e.format_message())
         return 0
     except typer.Exit as e:
         return e.exit_code

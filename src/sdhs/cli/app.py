@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import typer
 
 app = typer.Typer(
@@ -14,9 +17,40 @@ app = typer.Typer(
 )
 
 
+def _version(value: bool) -> None:
+    if value:
+        from sdhs import __version__
+
+        typer.echo(f"sdhs {__version__}")
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _options(
+    version: bool = typer.Option(False, "--version", help="print the version and exit", callback=_version, is_eager=True),
+) -> None:
+    """Space docking hybrid simulation: docking dynamics, probe/cone mechanism, Stewart platform, HIL loop."""
+
+
 class BadInput(Exception):
     """Bad configuration or argument: printed as one line, exit code 2."""
 
 
 class RunFailed(Exception):
     """The run finished but failed its requirements: printed as one line, exit code 1."""
+
+
+def check_out_dir(out: Path, option: str = "--out") -> None:
+    """BadInput before any work if ``out`` cannot become a results folder: it is a file, a path
+    under a file, or its nearest existing folder is not writable."""
+    if out.exists() and not out.is_dir():
+        raise BadInput(f"{option}: {out} is a file, not a folder")
+    parent = out
+    while not parent.exists():
+        if parent.parent == parent:
+            break
+        parent = parent.parent
+    if parent.exists() and not parent.is_dir():
+        raise BadInput(f"{option}: {out} lies under the file {parent}")
+    if parent.exists() and not os.access(parent, os.W_OK | os.X_OK):
+        raise BadInput(f"{option}: cannot write in {parent} (permission denied)")

@@ -10,7 +10,7 @@ from typing import Optional
 
 import typer
 
-from sdhs.cli.app import BadInput, app
+from sdhs.cli.app import BadInput, app, check_out_dir
 
 
 def _labels(text: str) -> tuple[str, str]:
@@ -37,6 +37,8 @@ def compare(
     if align not in ("auto", "contact", "start"):
         raise BadInput(f"--align: must be auto, contact or start (got {align!r})")
 
+    if out is not None:
+        check_out_dir(out)
     from sdhs.report.compare import compare_runs
     from sdhs.telemetry.results import RunFolderError
 

@@ -8,7 +8,8 @@ from typing import Optional
 
 import typer
 
-from sdhs.cli.app import BadInput, RunFailed, app
+from sdhs.cli.app import BadInput, RunFailed, app, check_out_dir
+from sdhs.cli.compiling import compile_notice
 
 _T_IMPORT = time.perf_counter()
 
@@ -61,8 +62,10 @@ def run(
     from sdhs.pipeline import execute
 
     out_dir = out if out is not None else Path("results") / spec.name
+    check_out_dir(out_dir)
     try:
-        result = execute(spec, out_dir, t_start=_T_IMPORT, quiet=quiet)
+        with compile_notice(f"`sdhs run` with the {spec.run.loop} loop", "75 s" if spec.run.loop == "hil" else "35 s"):
+            result = execute(spec, out_dir, t_start=_T_IMPORT, quiet=quiet)
     except ModelError as e:
         raise BadInput(str(e)) from None
     if not quiet:

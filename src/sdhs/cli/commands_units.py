@@ -7,7 +7,8 @@ from typing import Optional
 
 import typer
 
-from sdhs.cli.app import BadInput, RunFailed, app
+from sdhs.cli.app import BadInput, RunFailed, app, check_out_dir
+from sdhs.cli.compiling import compile_notice
 
 _PACING = "lockstep (wait for each tick's input) or realtime (1 kHz, newest input)"
 
@@ -73,6 +74,21 @@ def _scenario_file(path: Optional[Path]) -> Path:
     return path
 
 
+def _bind_error(e: OSError, rdt_port: int, http_port: int) -> str:
+    """The one line for a port the virtual box could not bind, naming its option."""
+    import errno
+
+    text = e.strerror or str(e)
+    option, port = ("--http-port", http_port) if "http_port" in text else ("--rdt-port", rdt_port)
+    line = text.replace("rdt_server.http_port: ", "").replace("rdt_server.rdt_port: ", "")
+    hint = ""
+    if e.errno == errno.EACCES and 0 < port < 1024:
+        hint = f"; ports below 1024 need root: choose {option} 8080 (any port from 1024 up), or 0 for a free one"
+    elif e.errno == errno.EADDRINUSE:
+        hint = f"; the port is in use: choose another with {option} (0: a free one)"
+    return f"{option}: {line}{hint}"
+
+
 @app.command("rig")
 def rig_cmd(
     hold_wrench: Optional[str] = typer.Option(None, "--hold-wrench", metavar="FX,FY,FZ,TX,TY,TZ", help="serve this constant wrench (N, N m) as an ATI Net F/T box, platform at home"),
@@ -107,7 +123,7 @@ def rig_cmd(
         except ValueError as e:
             raise BadInput(str(e)) from None
         except OSError as e:
-            raise BadInput(f"rig: cannot bind ({e})") from None
+            raise BadInput(_bind_error(e, rdt_port, http_port)) from None
         return
     from sdhs.distributed.rig import run_rig
 
@@ -153,7 +169,7 @@ def dcu_cmd(
     wait_go_: bool = _WAIT_GO_OPT,
     rt_priority: int = _RT_OPT,
 ) -> None:
-    """The docking control unit: sensor sample -> virtual bodies -> location q."""
+    """The dynamics calculation unit (DCU): sensor sample -> virtual bodies -> location q."""
     from sdhs.distributed.dcu import run_dcu
 
     run_dcu(_scenario_file(scenario), host, port, _addr(scu, "--scu"), _pacing(pacing), record, final, _faults(fault),
@@ -195,13 +211,18 @@ def hil_cmd(
     from sdhs.distributed.supervisor import run_distributed
 
     out_dir = out if out is not None else Path("results") / f"{spec.name}-distributed"
+    check_out_dir(out_dir)
     try:
-        res = run_distributed(spec, out_dir, pacing=pacing, faults=faults, monitor=monitor, host=host, rt_priority=_rt(rt_priority),
-                              monitor_wait_s=monitor_wait if monitor else 0.0)
+        with compile_notice("`sdhs hil`", "85 s"):
+            res = run_distributed(spec, out_dir, pacing=pacing, faults=faults, monitor=monitor, host=host,
+                                  rt_priority=_rt(rt_priority), monitor_wait_s=monitor_wait if monitor else 0.0)
     except ModelError as e:
         raise BadInput(str(e)) from None
     except TimeoutError as e:  # a unit did not start (its log in DIR/units/ says why)
         raise RunFailed(f"{e}; see {out_dir / 'units'}") from None
+    from sdhs.report import write_report
+
+    write_report(out_dir)  # figures/ and report.html, as `sdhs run` writes them
     print(res.headline)
     print(f"results: {out_dir}")
     if res.failure:

@@ -78,8 +78,10 @@ def apply_overrides(data: dict, sets: list[str]) -> dict:
 
 
 def format_validation_error(e: ValidationError) -> str:
-    """One line: the first error's field path and message."""
-    err = e.errors()[0]
+    """One line: the first error's field path and message (an unknown key first: a typo'd key
+    also makes its intended field look missing)."""
+    errors = e.errors()
+    err = next((x for x in errors if x["type"] == "extra_forbidden"), errors[0])
     parts = [str(x) for x in err["loc"] if not str(x).startswith("function-")]
     if len(parts) > 1 and parts[0] == "mechanism":  # drop the discriminated union's tag
         parts.pop(1)

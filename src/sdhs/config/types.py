@@ -14,6 +14,7 @@ NonNegFloat = Annotated[float, Field(ge=0.0)]
 
 
 class Strict(BaseModel):
-    """Base of every schema section: unknown keys are errors, values are checked on assignment."""
+    """Base of every schema section: unknown keys are errors, every number is finite (vectors
+    and matrices included), values are checked on assignment."""
 
-    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, allow_inf_nan=False)

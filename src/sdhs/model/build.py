@@ -8,6 +8,7 @@ reads the resolved scenario file and builds the same Model) and campaign workers
 
 from __future__ import annotations
 
+import os
 from functools import lru_cache
 
 import numpy as np
@@ -16,7 +17,7 @@ from sdhs.config.loader import scenario_yaml, validate_scenario
 from sdhs.config.scenario import Scenario
 from sdhs.dynamics import bodies
 from sdhs.dynamics.bodies import BodyGeometry, SpacecraftParams, body_params
-from sdhs.dynamics.outputs import location_q, plate_twist
+from sdhs.dynamics.outputs import NCOL, location_q, plate_twist
 from sdhs.dynamics.state import (
     AUX,
     EXACT,
@@ -157,6 +158,25 @@ def _approach_plan(spec: Scenario, platform, m: Model):
     return q_plan, tw_plan
 
 
+def _memory_bytes() -> int:
+    """This machine's physical memory (bytes)."""
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+
+
+def _check_telemetry_fits(run) -> None:
+    """ModelError naming run.duration and run.record_every if the run's telemetry (a row of
+    NCOL float64 per recorded step) would not fit in this machine's memory."""
+    rows = int(run.duration / run.step) // run.record_every + 1
+    need = rows * NCOL * 8
+    have = _memory_bytes()
+    if need > have:
+        raise ModelError(
+            f"run.duration: {run.duration:g} s at run.step {run.step:g} s records {rows:.3g} telemetry rows, "
+            f"{need / 2**30:.3g} GiB, more than this machine's {have / 2**30:.3g} GiB of memory: "
+            "shorten run.duration or raise run.record_every"
+        )
+
+
 def build_model(spec: Scenario, hil: bool | None = None) -> Model:
     """The Model of a validated scenario (:func:`sdhs.load_scenario`).
 
@@ -167,6 +187,7 @@ def build_model(spec: Scenario, hil: bool | None = None) -> Model:
     """
     run = spec.run
     hil = (run.loop == "hil") if hil is None else bool(hil)
+    _check_telemetry_fits(run)
     active = SpacecraftParams(spec.active.mass, np.array(spec.active.inertia))
     passive = SpacecraftParams(spec.passive.mass, np.array(spec.passive.inertia))
     geom = BodyGeometry(

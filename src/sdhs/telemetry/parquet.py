@@ -38,3 +38,18 @@ def export_csv(parquet_path: Path, csv_path: Path) -> None:
     import pyarrow.csv as pcsv
 
     pcsv.write_csv(pq.read_table(parquet_path), csv_path)
+
+
+def export_mat(parquet_path: Path, mat_path: Path) -> None:
+    """The telemetry as a MATLAB file (scipy.io.savemat, format 5): one column vector per column
+    (n_rows, 1) under its name, and ``columns``, the names in file order (MATLAB:
+    ``load(file)`` or ``S = load(file); S.t``)."""
+    from scipy.io import savemat
+
+    cols = read_telemetry(parquet_path)
+    bad = [k for k in cols if not (k.isidentifier() and len(k) <= 63 and k[0].isalpha())]
+    if bad:
+        raise ValueError(f"columns not usable as MATLAB names: {', '.join(bad)}")
+    data = {k: np.asarray(v, dtype=np.float64).reshape(-1, 1) for k, v in cols.items()}
+    data["columns"] = np.array(list(cols), dtype=object)
+    savemat(mat_path, data, do_compression=True, oned_as="column")
