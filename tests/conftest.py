@@ -2,6 +2,8 @@ import copy
 
 import pytest
 
+pytest_plugins = ["host_stalls", "pytester"]
+
 FREE_FLIGHT = {
     "name": "t",
     "run": {"duration": 10.0, "step": 0.001, "model": "exact", "integrator": "rk4"},

@@ -30,6 +30,8 @@ from sdhs.realtime import (
     run_fixed_step,
 )
 
+pytestmark = pytest.mark.realtime
+
 
 class SimClock:
     """A clock that only moves when told: waits jump to the deadline, steps add their cost."""

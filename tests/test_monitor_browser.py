@@ -19,9 +19,12 @@ CHROMIUM_ARGS = [
     "--disable-background-networking", "--disable-component-update", "--disable-sync",
 ]
 
-pytestmark = pytest.mark.skipif(
-    not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} is missing (Debian packages chromium and chromium-driver; `make test` installs them)"
-)
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(
+        not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} is missing (Debian packages chromium and chromium-driver; `make test` installs them)"
+    ),
+]
 
 
 @pytest.fixture(scope="module")
@@ -254,17 +257,20 @@ def test_replay_cursor_shows_the_recorded_row_and_the_faults_up_to_it(replay_pag
 
 def test_replay_play_pause_at_the_given_speed(replay_page):
     page, cols, data, log = replay_page
+    if _js(page, "sdhsMonitor.replay.playing"):  # left playing by an earlier test: pause first
+        page.click("#play")
+    page.wait_for_function("() => !sdhsMonitor.replay.playing")
     _seek(page, 0.0)
     page.wait_for_function("() => sdhsMonitor.values.t === 0.0")
     page.click("#play")
-    assert page.locator("#play").inner_text() == "Pause"
+    page.wait_for_function("() => document.getElementById('play').textContent === 'Pause'")
     t0, w0 = _js(page, "[sdhsMonitor.replay.t, performance.now()]")
     time.sleep(0.6)
     t1, w1, playing = _js(page, "[sdhsMonitor.replay.t, performance.now(), sdhsMonitor.replay.playing]")
     rate = (t1 - t0) / ((w1 - w0) / 1000.0)
     assert playing and 2.0 * 0.7 < rate < 2.0 * 1.3, f"replay ran at {rate:.2f}x (asked 2x)"
     page.click("#play")
-    assert page.locator("#play").inner_text() == "Play"
+    page.wait_for_function("() => document.getElementById('play').textContent === 'Play'")
     paused = _js(page, "sdhsMonitor.replay.t")
     time.sleep(0.4)
     assert _js(page, "sdhsMonitor.replay.t") == paused

@@ -25,9 +25,12 @@ PY = sys.executable
 SHORT = ["--set", "hil.approach_time=0.8", "--set", "hil.cruise_time=0.2", "--pacing", "realtime"]
 DT = 1e-3
 
-pytestmark = pytest.mark.skipif(
-    not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} is missing (Debian packages chromium and chromium-driver; `make test` installs them)"
-)
+pytestmark = [
+    pytest.mark.browser, pytest.mark.slow,
+    pytest.mark.skipif(
+        not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} is missing (Debian packages chromium and chromium-driver; `make test` installs them)"
+    ),
+]
 
 
 def _start_hil(out: Path, *args) -> tuple[subprocess.Popen, str]:

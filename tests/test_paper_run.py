@@ -9,6 +9,8 @@ import pytest
 from sdhs import build_model, load_scenario, run_ideal
 from sdhs.cli import main
 
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def paper_dir(tmp_path_factory):

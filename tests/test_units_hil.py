@@ -16,6 +16,8 @@ import numpy as np
 import pytest
 from hil_runs import skip_if_host_stalled
 
+pytestmark = [pytest.mark.realtime, pytest.mark.slow]
+
 PY = sys.executable
 SHORT = ["--set", "hil.approach_time=0.8", "--set", "hil.cruise_time=0.2"]
 RUN_TIMEOUT_S = 600  # includes a cold numba compile of the kernels

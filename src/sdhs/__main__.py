@@ -1,3 +1,3 @@
-from sdhs.cli import _entry
+from sdhs._console import main
 
-_entry()
+main()

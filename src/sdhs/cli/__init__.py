@@ -18,14 +18,15 @@ try:  # typer >= 0.20 vendors click
 except ImportError:  # pragma: no cover - older typer with click as a dependency
     from click import exceptions as _cx
 
-from sdhs.cli.app import BadInput, RunFailed, app
+from sdhs.cli.app import BadInput, Interrupted, RunFailed, app
 
 for _mod in sorted(m.name for m in pkgutil.iter_modules(__path__) if m.name.startswith("commands_")):
     importlib.import_module(f"{__name__}.{_mod}")
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point: exit 0 success, 1 run failed, 2 bad input (one line, no traceback)."""
+    """Entry point: exit 0 success, 1 run failed, 2 bad input, 130 interrupted (one line, no
+    traceback)."""
     try:
         rv = app(args=argv, standalone_mode=False)
     except _cx.NoArgsIsHelpError as e:  # bare `sdhs` or a bare command group: its help
@@ -43,9 +44,14 @@ def main(argv: list[str] | None = None) -> int:
     except BadInput as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except Interrupted as e:
+        print(f"interrupted: {e}", file=sys.stderr)
+        return 130
     except RunFailed as e:
         print(f"failed: {e}", file=sys.stderr)
         return 1
+    if rv == 130:  # typer's answer to a Ctrl-C outside a command's own handling
+        print("interrupted: no results written", file=sys.stderr)
     return int(rv) if isinstance(rv, int) else 0
 
 

@@ -40,9 +40,14 @@ class RunFailed(Exception):
     """The run finished but failed its requirements: printed as one line, exit code 1."""
 
 
-def check_out_dir(out: Path, option: str = "--out") -> None:
-    """BadInput before any work if ``out`` cannot become a results folder: it is a file, a path
-    under a file, or its nearest existing folder is not writable."""
+class Interrupted(Exception):
+    """Ctrl-C: printed as one line, exit code 130."""
+
+
+def check_out_dir(out: Path, option: str = "--out", force: bool | None = None) -> None:
+    """BadInput before any work if ``out`` cannot become the command's output: it is a file, a
+    path under a file, or its nearest existing folder is not writable; for a results folder
+    (``force`` given: the command's --force), also a non-empty folder that is not one."""
     if out.exists() and not out.is_dir():
         raise BadInput(f"{option}: {out} is a file, not a folder")
     parent = out
@@ -54,3 +59,9 @@ def check_out_dir(out: Path, option: str = "--out") -> None:
         raise BadInput(f"{option}: {out} lies under the file {parent}")
     if parent.exists() and not os.access(parent, os.W_OK | os.X_OK):
         raise BadInput(f"{option}: cannot write in {parent} (permission denied)")
+    if force is not None:
+        from sdhs.telemetry.results import out_dir_problem
+
+        problem = out_dir_problem(out, force)
+        if problem:
+            raise BadInput(f"{option}: {problem}")

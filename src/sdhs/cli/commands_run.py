@@ -8,7 +8,7 @@ from typing import Optional
 
 import typer
 
-from sdhs.cli.app import BadInput, RunFailed, app, check_out_dir
+from sdhs.cli.app import BadInput, Interrupted, RunFailed, app, check_out_dir
 from sdhs.cli.compiling import compile_notice
 
 _T_IMPORT = time.perf_counter()
@@ -45,8 +45,11 @@ def run(
     set_: list[str] = typer.Option([], "--set", metavar="KEY=VALUE", help="override a scenario key: key.path=value (YAML value); repeatable"),
     loop: Optional[str] = typer.Option(None, "--loop", metavar="ideal|hil", help="how to close the loop (overrides run.loop)"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="print only the results folder"),
+    force: bool = typer.Option(False, "--force", help="replace --out even if it is a non-empty folder that is not an sdhs results folder"),
 ) -> None:
-    """Run a scenario and write the results folder (scenario.yaml, telemetry.parquet, summary.json, ...)."""
+    """Run a scenario and write the results folder (scenario.yaml, telemetry.parquet, summary.json, ...).
+
+    The folder appears when complete; an earlier results folder at --out is replaced whole."""
     from sdhs.config.loader import ScenarioError, load_scenario
 
     if loop is not None:
@@ -62,12 +65,14 @@ def run(
     from sdhs.pipeline import execute
 
     out_dir = out if out is not None else Path("results") / spec.name
-    check_out_dir(out_dir)
+    check_out_dir(out_dir, force=force)
     try:
         with compile_notice(f"`sdhs run` with the {spec.run.loop} loop", "75 s" if spec.run.loop == "hil" else "35 s"):
             result = execute(spec, out_dir, t_start=_T_IMPORT, quiet=quiet)
     except ModelError as e:
         raise BadInput(str(e)) from None
+    except KeyboardInterrupt:
+        raise Interrupted(f"no results written; {out_dir} is as it was") from None
     if not quiet:
         print(result.headline)
     print(f"results: {out_dir}")

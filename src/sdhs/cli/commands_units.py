@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from sdhs.cli.app import BadInput, RunFailed, app, check_out_dir
+from sdhs.cli.app import BadInput, Interrupted, RunFailed, app, check_out_dir
 from sdhs.cli.compiling import compile_notice
 
 _PACING = "lockstep (wait for each tick's input) or realtime (1 kHz, newest input)"
@@ -188,8 +188,11 @@ def hil_cmd(
     monitor_wait: float = typer.Option(0.0, "--monitor-wait", metavar="S", help="with --monitor: hold the start until a browser has the page open, at most S seconds (<= 60)"),
     host: str = typer.Option("127.0.0.1", "--host", help="address of every unit"),
     rt_priority: int = typer.Option(80, "--rt-priority", metavar="N", help="realtime pacing: the units' SCHED_FIFO priority 1..99, with CPU wake-up latency 0 (/dev/cpu_dma_latency) and memory locked (mlockall) (0: none of them); what the OS refuses is reported in summary.json"),
+    force: bool = typer.Option(False, "--force", help="replace --out even if it is a non-empty folder that is not an sdhs results folder"),
 ) -> None:
-    """Distributed HIL: rig, SCU and DCU as processes over UDP; writes the results folder."""
+    """Distributed HIL: rig, SCU and DCU as processes over UDP; writes the results folder.
+
+    The folder appears when the run has ended; an earlier results folder at --out is replaced whole."""
     from sdhs.config.loader import ScenarioError, load_scenario
     from sdhs.model import ModelError
 
@@ -211,18 +214,34 @@ def hil_cmd(
     from sdhs.distributed.supervisor import run_distributed
 
     out_dir = out if out is not None else Path("results") / f"{spec.name}-distributed"
-    check_out_dir(out_dir)
+    check_out_dir(out_dir, force=force)
+    from sdhs.telemetry.results import discard, publish, staging_dir
+
+    stage = staging_dir(out_dir)  # the folder appears at out_dir when the run has ended
     try:
         with compile_notice("`sdhs hil`", "85 s"):
-            res = run_distributed(spec, out_dir, pacing=pacing, faults=faults, monitor=monitor, host=host,
+            res = run_distributed(spec, stage, pacing=pacing, faults=faults, monitor=monitor, host=host,
                                   rt_priority=_rt(rt_priority), monitor_wait_s=monitor_wait if monitor else 0.0)
     except ModelError as e:
+        discard(stage)
         raise BadInput(str(e)) from None
     except TimeoutError as e:  # a unit did not start (its log in DIR/units/ says why)
+        publish(stage, out_dir)
         raise RunFailed(f"{e}; see {out_dir / 'units'}") from None
+    except KeyboardInterrupt:
+        discard(stage)
+        raise Interrupted(f"the units were stopped; no results written; {out_dir} is as it was") from None
+    except BaseException:
+        discard(stage)
+        raise
     from sdhs.report import write_report
 
-    write_report(out_dir)  # figures/ and report.html, as `sdhs run` writes them
+    try:
+        write_report(stage)  # figures/ and report.html, as `sdhs run` writes them
+    except KeyboardInterrupt:
+        discard(stage)
+        raise Interrupted(f"no results written; {out_dir} is as it was") from None
+    publish(stage, out_dir)
     print(res.headline)
     print(f"results: {out_dir}")
     if res.failure:

@@ -4,11 +4,18 @@ A run's folder holds ``scenario.yaml`` (the resolved scenario), ``telemetry.parq
 per recorded step), ``summary.json``, and the report's ``figures/`` and ``report.html``.
 :func:`write_results` writes the first three; :func:`read_run_folder` reads a folder back for
 the report, the comparison and the monitor's replay.
+
+A command writes its folder into a hidden sibling (:func:`staging_dir`) and moves it into place
+when it is complete (:func:`publish`): an earlier results folder there is replaced whole, and an
+interrupted command leaves the place as it was (:func:`discard`). :func:`out_dir_problem` says
+before any work whether a folder may be written over.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -122,6 +129,53 @@ def _mechanism_type(telemetry_path: Path, scenario_text: str) -> str | None:
         return None
     kind = ((doc or {}).get("mechanism") or {}).get("type") if isinstance(doc, dict) else None
     return kind if isinstance(kind, str) else None
+
+
+def is_results_folder(path: Path | str) -> bool:
+    """True if ``path`` is a folder an sdhs command wrote (it holds summary.json and scenario.yaml)."""
+    p = Path(path)
+    return p.is_dir() and (p / SUMMARY_FILE).is_file() and (p / SCENARIO_FILE).is_file()
+
+
+def out_dir_problem(out_dir: Path | str, force: bool = False) -> str | None:
+    """Why ``out_dir`` may not become a results folder (None if it may): a non-empty folder that is
+    not an sdhs results folder is kept unless ``force``."""
+    p = Path(out_dir)
+    if p.is_dir() and not force and not is_results_folder(p) and any(p.iterdir()):
+        return f"{p} is a folder that holds other files (not an sdhs results folder): choose another, or pass --force to replace it"
+    return None
+
+
+def staging_dir(out_dir: Path | str) -> Path:
+    """A fresh hidden sibling of ``out_dir`` to write the folder into (its parents made)."""
+    out = Path(out_dir)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    stage = out.parent / f".{out.name}.partial-{os.getpid()}"
+    discard(stage)
+    stage.mkdir()
+    return stage
+
+
+def publish(stage: Path, out_dir: Path | str) -> Path:
+    """Move the complete folder ``stage`` to ``out_dir``, replacing what was there whole."""
+    out = Path(out_dir)
+    old = None
+    if out.exists():
+        old = out.parent / f".{out.name}.old-{os.getpid()}"
+        discard(old)
+        out.rename(old)
+    stage.rename(out)
+    if old is not None:
+        discard(old)
+    return out
+
+
+def discard(path: Path) -> None:
+    """Remove a staging (or replaced) folder, if it is there."""
+    if path.is_dir():
+        shutil.rmtree(path, ignore_errors=True)
+    elif path.exists():
+        path.unlink()
 
 
 def write_results(out_dir: Path | str, scenario_text: str, columns: list[str], data: np.ndarray, summary: dict,
