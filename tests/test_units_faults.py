@@ -53,6 +53,10 @@ def test_sensor_fault_freezes_dcu_and_parks(tmp_path, fault):
     assert stop["latency_s"] is not None and 0 <= stop["latency_s"] <= 0.05
     _limits_ok(s)
     assert s["verdict"].startswith("safe stop")
+    # the end reason names the fault that ended the run, as the verdict does
+    first = s["faults"][0]
+    assert s["end"]["reason"].startswith(f"stopped on a fault: {first['source']}: {first['reason']}")
+    assert f"{first['source']}: {first['reason']}" in s["verdict"] and "mechanism_reason" in s["end"]
 
 
 def test_outage_trips_watchdog_and_parks(tmp_path):

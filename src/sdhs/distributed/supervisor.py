@@ -446,11 +446,15 @@ def merge_run(m: Model, out_dir: Path, pacing: str, faults: list[dict], codes: d
         verdict = "failed" if failure else "ok"
     summary["verdict"] = verdict
     summary["failure"] = failure
+    if all_faults:  # the fault ended the run: the end reason names it (the mechanism's end kept beside)
+        f0 = all_faults[0]
+        summary["end"]["mechanism_reason"] = summary["end"]["reason"]
+        summary["end"]["reason"] = f"stopped on a fault: {f0['source']}: {f0['reason']} at t = {f0['t']:.3f} s"
     out_dir = Path(out_dir)
     name = summary["name"]
     write_results(out_dir, m.source.tobytes().decode(), cols, data, summary,
                   {"scenario": name, "loop": "distributed", "mechanism": mechanism_types.by_code(m.mech_code).name})
     lk = links["location_dcu_to_scu"]
-    headline = (f"{name}: distributed {pacing}, {steps} ticks in {wall:.2f} s wall, {res.end_reason}; "
+    headline = (f"{name}: distributed {pacing}, {steps} ticks in {wall:.2f} s wall, {summary['end']['reason']}; "
                 f"location link lost {lk.get('lost', 0)}, faults {len(all_faults)}; verdict: {verdict}")
     return HilRunOutcome(summary, out_dir, failure, headline, codes)
