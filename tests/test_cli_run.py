@@ -239,3 +239,11 @@ def test_a_port_the_virtual_box_cannot_bind_names_its_option(capsys):
     denied = OSError(errno.EACCES, "rdt_server.http_port: cannot bind TCP 127.0.0.1:80 (Permission denied)")
     line = _bind_error(denied, 49152, 80)
     assert line.startswith("--http-port: cannot bind TCP 127.0.0.1:80") and "--http-port 8080" in line
+
+
+def test_an_unknown_relative_residual_prints_n_a(tmp_path, capsys):
+    out = tmp_path / "hil"
+    assert main(["run", "paper", "--loop", "hil", "--out", str(out), "--set", "run.duration=0.2"]) in (0, 1)
+    line = capsys.readouterr().out.splitlines()[0]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["energy"]["residual_rel"] is None and line.endswith("J (n/a relative)"), line

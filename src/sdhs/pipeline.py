@@ -98,9 +98,10 @@ def execute(spec: Scenario, out_dir: Path, t_start: float | None = None, quiet: 
     cap = ""
     if "captured" in mech:
         cap = f"captured at {mech['capture_time_s']:.3f} s, " if mech["captured"] else "not captured, "
+    rel = "n/a" if e["residual_rel"] is None else f"{e['residual_rel']:.1e}"
     headline = (
         f"{spec.name}: {summary['duration_s']:.3f} s simulated in {summary['wall_time_s']:.3f} s "
         f"({summary['realtime_factor']:.0f}x realtime), {result.end_reason}; {cap}"
-        f"energy residual {e['residual_J']:.3e} J ({e['residual_rel'] or 0:.1e} relative)"
+        f"energy residual {e['residual_J']:.3e} J ({rel} relative)"
     )
     return Outcome(summary, paths, headline, failure)
