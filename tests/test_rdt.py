@@ -526,3 +526,18 @@ def test_serve_hold_wrench_duration_and_validation():
     with pytest.raises(ValueError, match=r"^rig\.hold_wrench:"):
         parse_wrench_arg("1,2,3,4,5,x")
     assert parse_wrench_arg(" 1, -2.5,3e2,0,0,1") == (1.0, -2.5, 300.0, 0.0, 0.0, 1.0)
+
+
+def test_http_page_shows_the_current_reading_without_a_client(box):
+    """A real box's runft shows the running reading at all times, streamed or not."""
+    import re
+    import urllib.request
+
+    def runft():
+        with urllib.request.urlopen(f"http://127.0.0.1:{box.http_port}/netftapi2.xml", timeout=1.0) as r:
+            return [int(v) for v in re.search(rb"<runft>([^<]*)</runft>", r.read()).group(1).split()]
+
+    expect, _ = wrench_to_counts(WRENCH, CAL)
+    assert runft() == list(expect) and any(expect)  # no client has streamed yet
+    box.source.set((1.0, -2.0, 3.5, 0.1, 0.0, -0.25))
+    assert runft() == [1_000_000, -2_000_000, 3_500_000, 100_000, 0, -250_000]

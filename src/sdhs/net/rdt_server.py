@@ -76,6 +76,11 @@ class HoldWrench:
     def __call__(self):
         return self._value
 
+    def peek(self):
+        """The held (wrench, status) without taking a sample: any thread may read it (the
+        configuration page shows it as the box's current reading)."""
+        return self._value
+
 
 class _HttpServer(ThreadingHTTPServer):
     daemon_threads = True
@@ -245,13 +250,26 @@ class RdtServer:
         self._bias = (0, 0, 0, 0, 0, 0)
 
     def config_xml(self) -> bytes:
+        """The configuration page (/netftapi2.xml). Its ``runft`` is the current reading in
+        counts, bias applied, as a box shows it whether or not a client streams: read from the
+        source's ``peek()`` where it has one (HoldWrench), else the last record sent."""
+        counts, status = self._last_counts, self._last_status
+        peek = getattr(self._source, "peek", None)
+        if peek is not None:
+            try:
+                wrench, status = peek()
+                raw, _ = wrench_to_counts(wrench, self.calibration)
+                counts = tuple(min(INT32_MAX, max(INT32_MIN, c - b)) for c, b in zip(raw, self._bias))
+            except Exception as e:  # a faulty source must not break the page
+                self.last_error = f"source: {e!r}"
+                counts, status = self._last_counts, self._last_status
         return render_config_xml(
             self.calibration,
             product_name=self.product_name,
             rdt_rate_hz=int(round(self.rate_hz)),
             buffer_size=self.buffer_size,
-            status=self._last_status,
-            counts=self._last_counts,
+            status=int(status) & 0xFFFFFFFF,
+            counts=counts,
             bias=self._bias,
         )
 
