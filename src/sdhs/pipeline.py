@@ -14,7 +14,7 @@ from sdhs.loops.ideal import prepare_ideal, run_ideal
 from sdhs.loops.summary import failure_of, summarize
 from sdhs.model import build_model
 from sdhs.report import write_report
-from sdhs.telemetry.results import discard, publish, staging_dir, write_results
+from sdhs.telemetry.results import staged, write_results
 
 PROGRESS_AFTER_S = 2.0  #: show a progress bar once a run has taken this long
 
@@ -80,18 +80,13 @@ def execute(spec: Scenario, out_dir: Path, t_start: float | None = None, quiet: 
     failure = failure_of(result, summary)
     summary["verdict"] = "failed" if failure else "ok"
     summary["failure"] = failure
-    stage = staging_dir(out_dir)  # the folder appears at out_dir only when complete
-    try:
+    with staged(out_dir) as stage:  # the folder appears at out_dir only when complete
         paths = write_results(stage, scenario_yaml(spec), result.columns, result.data, summary,
                               {"scenario": spec.name, "mechanism": spec.mechanism.type})
         try:
             paths.update(write_report(stage))
         except Exception as e:  # the report never decides a run's outcome
             print(f"warning: report not written ({e})", file=sys.stderr)
-    except BaseException:
-        discard(stage)
-        raise
-    publish(stage, out_dir)
     paths = {k: Path(out_dir) / Path(v).relative_to(stage) for k, v in paths.items()}
     e = summary["energy"]
     mech = summary["mechanism"]

@@ -215,33 +215,26 @@ def hil_cmd(
 
     out_dir = out if out is not None else Path("results") / f"{spec.name}-distributed"
     check_out_dir(out_dir, force=force)
-    from sdhs.telemetry.results import discard, publish, staging_dir
-
-    stage = staging_dir(out_dir)  # the folder appears at out_dir when the run has ended
-    try:
-        with compile_notice("`sdhs hil`", "85 s"):
-            res = run_distributed(spec, stage, pacing=pacing, faults=faults, monitor=monitor, host=host,
-                                  rt_priority=_rt(rt_priority), monitor_wait_s=monitor_wait if monitor else 0.0)
-    except ModelError as e:
-        discard(stage)
-        raise BadInput(str(e)) from None
-    except TimeoutError as e:  # a unit did not start (its log in DIR/units/ says why)
-        publish(stage, out_dir)
-        raise RunFailed(f"{e}; see {out_dir / 'units'}") from None
-    except KeyboardInterrupt:
-        discard(stage)
-        raise Interrupted(f"the units were stopped; no results written; {out_dir} is as it was") from None
-    except BaseException:
-        discard(stage)
-        raise
     from sdhs.report import write_report
+    from sdhs.telemetry.results import staged
 
+    not_started = None
     try:
-        write_report(stage)  # figures/ and report.html, as `sdhs run` writes them
+        with staged(out_dir) as stage:  # the folder appears at out_dir when the run has ended
+            try:
+                with compile_notice("`sdhs hil`", "85 s"):
+                    res = run_distributed(spec, stage, pacing=pacing, faults=faults, monitor=monitor, host=host,
+                                          rt_priority=_rt(rt_priority), monitor_wait_s=monitor_wait if monitor else 0.0)
+            except TimeoutError as e:  # a unit did not start: its log in DIR/units/ says why (kept)
+                not_started = e
+            else:
+                write_report(stage)  # figures/ and report.html, as `sdhs run` writes them
+    except ModelError as e:
+        raise BadInput(str(e)) from None
     except KeyboardInterrupt:
-        discard(stage)
-        raise Interrupted(f"no results written; {out_dir} is as it was") from None
-    publish(stage, out_dir)
+        raise Interrupted(f"the units were stopped; no results written; {out_dir} is as it was") from None
+    if not_started is not None:
+        raise RunFailed(f"{not_started}; see {out_dir / 'units'}")
     print(res.headline)
     print(f"results: {out_dir}")
     if res.failure:

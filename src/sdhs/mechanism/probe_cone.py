@@ -56,6 +56,7 @@ used (its value carries no meaning).
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -1012,7 +1013,12 @@ def _terms_with_diagnostics(args):
     ``diag = True``: the version a loop's step compiles for its diagnostics (its last two
     arguments typed as those constants), so that the first-touch search shares it rather than
     compiling a third version for run-time values."""
-    sig = tuple(typeof(a) for a in args) + (types.literal(0), types.literal(True))
+    return _terms_entry(tuple(typeof(a) for a in args) + (types.literal(0), types.literal(True)))
+
+
+@lru_cache(maxsize=None)
+def _terms_entry(sig):
+    """:func:`probe_cone_terms`'s entry point for ``sig``, compiled (or loaded) once."""
     probe_cone_terms.compile(sig)
     return probe_cone_terms.get_overload(sig)
 

@@ -163,10 +163,11 @@ def _memory_bytes() -> int:
     return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
 
 
-def _check_telemetry_fits(run) -> None:
-    """ModelError naming run.duration and run.record_every if the run's telemetry (a row of
-    NCOL float64 per recorded step) would not fit in this machine's memory."""
-    rows = int(run.duration / run.step) // run.record_every + 1
+def _check_telemetry_fits(run, n_steps: int) -> None:
+    """ModelError naming run.duration and run.record_every if the telemetry of a run of
+    ``n_steps`` steps (a row of NCOL float64 per recorded step) would not fit in this machine's
+    memory."""
+    rows = n_steps // run.record_every + 1
     need = rows * NCOL * 8
     have = _memory_bytes()
     if need > have:
@@ -187,7 +188,8 @@ def build_model(spec: Scenario, hil: bool | None = None) -> Model:
     """
     run = spec.run
     hil = (run.loop == "hil") if hil is None else bool(hil)
-    _check_telemetry_fits(run)
+    n_steps = int(round(run.duration / run.step))
+    _check_telemetry_fits(run, n_steps)
     active = SpacecraftParams(spec.active.mass, np.array(spec.active.inertia))
     passive = SpacecraftParams(spec.passive.mass, np.array(spec.passive.inertia))
     geom = BodyGeometry(
@@ -233,7 +235,7 @@ def build_model(spec: Scenario, hil: bool | None = None) -> Model:
         integrator=INTEGRATORS[run.integrator],
         mech_code=kind.code,
         dt=float(dt),
-        n_steps=int(round(run.duration / run.step)),
+        n_steps=n_steps,
         record_every=int(run.record_every),
         body=_frozen(bp),
         mech=built.params,

@@ -87,35 +87,26 @@ def telemetry_tables() -> str:
 def column_descriptions(mechanism_type: str | None) -> dict[str, tuple[str, str, str]]:
     """Every telemetry column a run of that mechanism type can have (the HIL columns included):
     name -> (unit, frame, meaning), from the same layouts and registry as docs/telemetry.md."""
-    from sdhs.mechanism.types import by_name
+    from sdhs.dynamics.outputs import column_names
     from sdhs.mechanism.slots import NDISS, NTEL
+    from sdhs.mechanism.types import by_name
 
     out: dict[str, tuple[str, str, str]] = {}
-    used = 0
-    for b in ROW.blocks:
-        if used >= NBASE:
-            break
-        used += b.size
+    for b in ROW.blocks[: _base_blocks()]:
         for n in b.component_names():
             out[n] = (b.unit, b.frame, b.doc)
-    t = None
-    if mechanism_type:
-        try:
-            t = by_name(mechanism_type)
-        except ValueError:
-            t = None
+    try:
+        t = by_name(mechanism_type or "")
+    except ValueError:
+        t = None
     diss = t.dissipation if t is not None else ()
     cols = t.columns if t is not None else ()
-    for i in range(NDISS):
-        if i < len(diss):
-            out[f"E_diss_{diss[i]}"] = ("J", "", f"energy taken out so far by the {diss[i].replace('_', ' ')}")
-        else:
-            out[f"diss_{i}"] = ("J", "", "unused energy slot (0)")
-    for i in range(NTEL):
-        if i < len(cols):
-            out[cols[i].name] = (cols[i].unit, "", cols[i].doc)
-        else:
-            out[f"mech_{i}"] = ("", "", "unused mechanism slot (0)")
+    names = column_names(diss, tuple(c.name for c in cols))[NBASE:]  # the names the runs write
+    docs = [("J", "", f"energy taken out so far by the {d.replace('_', ' ')}") for d in diss]
+    docs += [("J", "", "unused energy slot (0)")] * (NDISS - len(diss))
+    docs += [(c.unit, "", c.doc) for c in cols]
+    docs += [("", "", "unused mechanism slot (0)")] * (NTEL - len(cols))
+    out.update(zip(names, docs, strict=True))
     for b in HIL_ROW.blocks:
         for n in b.component_names():
             out[n] = (b.unit, b.frame, b.doc)

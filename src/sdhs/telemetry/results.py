@@ -5,9 +5,9 @@ per recorded step), ``summary.json``, and the report's ``figures/`` and ``report
 :func:`write_results` writes the first three; :func:`read_run_folder` reads a folder back for
 the report, the comparison and the monitor's replay.
 
-A command writes its folder into a hidden sibling (:func:`staging_dir`) and moves it into place
-when it is complete (:func:`publish`): an earlier results folder there is replaced whole, and an
-interrupted command leaves the place as it was (:func:`discard`). :func:`out_dir_problem` says
+A command writes its folder into a hidden sibling and moves it into place when it is complete
+(:func:`staged`): an earlier results folder there is replaced whole, and an interrupted command
+leaves the place as it was. :func:`out_dir_problem` says
 before any work whether a folder may be written over.
 """
 
@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -168,6 +169,19 @@ def publish(stage: Path, out_dir: Path | str) -> Path:
     if old is not None:
         discard(old)
     return out
+
+
+@contextmanager
+def staged(out_dir: Path | str):
+    """``with staged(out_dir) as stage:`` write the folder into ``stage``; it becomes ``out_dir``
+    (:func:`publish`) when the block ends, and is discarded if the block raises."""
+    stage = staging_dir(out_dir)
+    try:
+        yield stage
+    except BaseException:
+        discard(stage)
+        raise
+    publish(stage, out_dir)
 
 
 def discard(path: Path) -> None:
