@@ -31,6 +31,7 @@ from sdhs.dynamics import state
 from sdhs.mechanism import contact_laws as CL
 from sdhs.mechanism import probe_cone as PC
 from sdhs.mechanism.slots import (
+    D_DRIVES,
     END_ALIGNED,
     END_BOUNCED_OFF,
     END_ESCAPED,
@@ -407,7 +408,7 @@ def probe_cone(ref, pose, aux, md):
         U += 0.5 * k_j * (e_j @ e_j) + 0.5 * ref.k_axial * s * s + U_stop + 0.5 * ref.k_lateral * (d1 * d1 + d2 * d2)
         diss[PC.D_JOINT] += c_j * (v_H @ v_H)
         diss[PC.D_BUFFER] += ref.c_axial * s_dot**2 + ref.c_lateral * (d_dot @ d_dot)
-        diss[PC.D_DRIVE] += (ref.k_axial * s + ref.c_axial * s_dot + F_stop) * r_dot
+        diss[PC.D_DRIVE] -= (ref.k_axial * s + ref.c_axial * s_dot + F_stop) * r_dot  # the motor's work in
         # aligning torsion spring-damper on the angle between u and a: -f k_th theta n - f c_th w_perp
         axu = np.cross(a, u)
         theta = math.atan2(np.linalg.norm(axu), a @ u)
@@ -417,8 +418,8 @@ def probe_cone(ref, pose, aux, md):
         M = M + M_al
         U += 0.5 * f_lam * ref.k_align * theta**2
         diss[PC.D_BEND] += f_lam * ref.c_align * (w_perp @ w_perp)
-        # the closing jaws stiffen both springs: their work -dU/df df/dt, booked (<= 0)
-        diss[PC.D_LATCH] -= 0.5 * (ref.k_joint * (e_j @ e_j) + ref.k_align * theta**2) * f_dot
+        # the closing jaws stiffen both springs: their work in dU/df df/dt (>= 0)
+        diss[PC.D_LATCH] += 0.5 * (ref.k_joint * (e_j @ e_j) + ref.k_align * theta**2) * f_dot
         daux[PC.X_S], daux[PC.X_D1], daux[PC.X_D2], daux[PC.X_LAM], daux[PC.X_R] = s_dot, *d_dot, lam_dot, r_dot
         diag.update(theta=theta, lateral=math.hypot(d1, d2), w_perp=np.linalg.norm(w_perp), F_joint=F_j, M_align=M_al)
 
@@ -563,11 +564,12 @@ def base_row(y, md, t, ref: DockingRef, evaluated=None) -> np.ndarray:
     M_S_S = ref.R_BS.T @ (M_B_B - np.cross(ref.p_BS_B, F_B_B))  # the moment about the sensor origin
     m_A, m_B, J_A, J_B = ref.m_A, ref.m_B, ref.J_A, ref.J_B
     E_kin = 0.5 * (m_A * y[A_V] @ y[A_V] + y[A_W] @ J_A @ y[A_W] + m_B * y[B_V] @ y[B_V] + y[B_W] @ J_B @ y[B_W])
-    E_diss = y[state.AUX + NXM : state.AUX + NAUX].sum()
+    E_diss = y[state.AUX + NXM : state.AUX + NXM + D_DRIVES].sum()
+    W_in = y[state.AUX + NXM + D_DRIVES : state.AUX + NAUX].sum()
     P_N = m_A * y[A_V] + m_B * y[B_V]
     L_N = (m_A * np.cross(y[A_P], y[A_V]) + R_NA @ J_A @ y[A_W]
            + m_B * np.cross(y[B_P], y[B_V]) + R_NB @ J_B @ y[B_W])  # fmt: skip
     return np.concatenate([
         [t], y[: state.NBODY], g["p_AB_G"], g["v_AB_G"], [alpha, beta, gamma], w_AB_B, p_GP_G,
-        g["F_B_G"], g["M_B_G"], F_S_S, M_S_S, [E_kin, U, E_diss, E_kin + U + E_diss], P_N, L_N,
+        g["F_B_G"], g["M_B_G"], F_S_S, M_S_S, [E_kin, U, E_diss, E_kin + U + E_diss - W_in], P_N, L_N,
     ])  # fmt: skip

@@ -246,4 +246,6 @@ def test_an_unknown_relative_residual_prints_n_a(tmp_path, capsys):
     assert main(["run", "paper", "--loop", "hil", "--out", str(out), "--set", "run.duration=0.2"]) in (0, 1)
     line = capsys.readouterr().out.splitlines()[0]
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["energy"]["residual_rel"] is None and line.endswith("J (n/a relative)"), line
+    # the DCU never started (first touch is at 2 s): no energy balance, printed n/a, not 0
+    assert summary["energy"]["residual_rel"] is None and summary["energy"]["residual_J"] is None
+    assert line.endswith("energy residual n/a (n/a relative)"), line

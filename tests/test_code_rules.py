@@ -48,7 +48,7 @@ def test_written_telemetry_columns_equal_the_layout_registry(tmp_path, loop):
     spec = load_scenario("paper", ["run.duration=0.05", "run.require_capture=false"])
     t = by_name(spec.mechanism.type)
     if loop == "ideal":
-        want = column_names(t.dissipation, t.telemetry_names)
+        want = column_names(t.dissipation, t.telemetry_names, t.drives)
     else:
         want = hil_columns(build_model(spec, hil=True))
     table = pq.read_table(out / "telemetry.parquet")

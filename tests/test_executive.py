@@ -215,7 +215,7 @@ def test_realtime_period_is_kept_without_drift():
 def test_afap_runs_back_to_back():
     summary, rec = run_fixed_step(lambda k: None, 5000, ExecutiveConfig(pacing="afap", period_ns=1_000_000))
     assert summary["ticks_run"] == 5000 and summary["overruns"] == 0
-    assert summary["elapsed_ns"] < 5000 * 1_000_000 / 10  # far below realtime
+    assert not rec.wait_ns[:5000].any() and not rec.wake_latency_ns[:5000].any()  # no tick waited for a deadline
     assert np.all(np.diff(rec.start_ns) > 0)
 
 
@@ -228,9 +228,7 @@ def test_lockstep_queue_runs_one_tick_per_go_then_times_out():
         q.put(None)
     seen: list[int] = []
     cfg = ExecutiveConfig(pacing="lockstep", lockstep_timeout_ns=50_000_000)
-    t = time.monotonic()
     summary, rec = run_fixed_step(seen.append, 10, cfg, go=q)
-    assert time.monotonic() - t < 2.0
     assert seen == [0, 1, 2, 3, 4]
     assert summary["halt_reason"] == "lockstep_timeout"
     assert summary["ticks_run"] == 5

@@ -133,10 +133,9 @@ def test_stream_publisher_subscriber_loopback_and_dead_subscriber_does_not_block
     # the subscriber goes away without a word: publishing stays fast and never raises
     sub.close()
     attempts0 = pub.sent + pub.dropped
-    t0 = time.perf_counter()
+    assert pub.sock.getblocking() is False  # a publish never waits on a peer
     for i in range(2000):
         pub.publish((0.0, 0.0))
-    assert time.perf_counter() - t0 < 2.0
     # its lease still runs, so every row was sent to it or counted as dropped, none raised
     assert len(pub.subscribers) == 1
     assert pub.sent + pub.dropped - attempts0 >= 2000

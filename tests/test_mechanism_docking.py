@@ -105,7 +105,8 @@ class TwoBody:
     def energy(self, y, u):
         ke = 0.5 * M_A * y[3:6] @ y[3:6] + 0.5 * y[10:13] @ J_A @ y[10:13]
         ke += 0.5 * M_B * y[16:19] @ y[16:19] + 0.5 * y[23:26] @ J_B @ y[23:26]
-        return ke + u + y[26 + slots.NXM:].sum()
+        # kinetic + stored + dissipated - the drives' work in: constant
+        return ke + u + y[26 + slots.NXM:26 + slots.NXM + slots.D_DRIVES].sum() - y[26 + slots.NXM + slots.D_DRIVES:].sum()
 
     def run(self, y, t_end, dt=1e-3, every=5):
         """RK4 to t_end or an END code; rows every `every` steps: t, F_B_G_x, probe base, stroke, phase, E."""
@@ -241,13 +242,15 @@ def test_head_on_capture_energy_budget_across_latch_engagement():
     # the first touch is the pawls' zone, reached after the 5 mm gap at 0.1 m/s
     assert md[PC.MD_T_CONTACT] == pytest.approx(0.05, abs=1.5e-3)
     assert md[PC.MD_T_CAPTURE] == pytest.approx(0.05 + spec.latch.pawl_width / 0.1, abs=0.02)
-    names = dict(zip(mech_types.of_params(type(m.params)).dissipation, y[26 + slots.NXM:26 + slots.NAUX]))
+    kind = mech_types.of_params(type(m.params))
+    names = dict(zip(kind.dissipation, y[26 + slots.NXM:26 + slots.NXM + slots.D_DRIVES]))
+    names.update(zip(kind.drives, y[26 + slots.NXM + slots.D_DRIVES:26 + slots.NAUX]))
     assert names["tip_normal"] == 0.0 and names["tip_friction"] == 0.0  # never touched a wall
     # the pawl damper took about c_p v^2 t = c_p v w_p
     assert names["pawl_damper"] == pytest.approx(spec.latch.pawl_damping * 0.1 * spec.latch.pawl_width, rel=0.1)
     # the jaws hold the head where they caught it; while they close (tau = 20 ms) the head moves on
     # against the stiffening grip, and that stiffening, 1/2 k_j |e|^2 df/dt, is all they put in
-    assert -0.25 < names["latch_closing"] < 0.0
+    assert 0.0 < names["latch_closing"] < 0.25
     assert names["buffer_dampers"] > 1.0 and names["joint_damper"] > 0.0
     assert np.abs(r["E"] - sim.E0).max() < 1e-4
     assert md[PC.MD_PHASE] in (PC.PHASE_CUSHIONING, PC.PHASE_ALIGNED)

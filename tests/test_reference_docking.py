@@ -44,6 +44,7 @@ from sdhs.dynamics.two_body import evaluate_kernel, rhs_kernel
 from sdhs.mechanism import dispatch
 from sdhs.mechanism import probe_cone as PC
 from sdhs.mechanism.slots import (
+    D_DRIVES,
     END_ALIGNED,
     END_BOUNCED_OFF,
     END_ESCAPED,
@@ -62,7 +63,8 @@ NDIAG = PC.DIAG.size  #: the probe/cone's diagnostics, mws[WS_DIAG : WS_DIAG + N
 STATE_NAMES = (
     outputs.BASE_COLUMNS[1 : 1 + state.NBODY]
     + ["s", "d1", "d2", "lam", "r"] + [f"aux_{i}" for i in range(5, NXM)]
-    + [f"E_diss_{n}" for n in PC.DISS_NAMES] + [f"diss_{i}" for i in range(len(PC.DISS_NAMES), NAUX - NXM)]
+    + [f"E_diss_{n}" for n in PC.DISS_NAMES] + [f"diss_{i}" for i in range(len(PC.DISS_NAMES), D_DRIVES)]
+    + [f"W_in_{n}" for n in PC.DRIVE_NAMES] + [f"drive_{j}" for j in range(len(PC.DRIVE_NAMES), NAUX - NXM - D_DRIVES)]
 )  # fmt: skip
 RATE_NAMES = [f"d/dt {n}" for n in STATE_NAMES] + ["stored energy"]
 

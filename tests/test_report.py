@@ -79,13 +79,45 @@ def check_figure_against_columns(fr: figures.FigureResult, tel: dict) -> int:
     for panel, curves in fr.data.items():
         for curve, y in curves.items():
             rows = fr.rows[panel][curve]
-            ref = tel[curve] if curve in tel else (tel["E_total"] - tel["E_total"][0] if curve == figures.RESIDUAL else None)
+            ref = tel[curve] if curve in tel else (figures.energy_residual(tel, {}) if curve == figures.RESIDUAL else None)
             assert ref is not None, f"{fr.name}/{panel}: {curve} is neither a column nor a known derived series"
             np.testing.assert_array_equal(y, ref[rows])
             np.testing.assert_array_equal(fr.time[panel][curve], tel["t"][rows])
             assert np.all(np.diff(rows) > 0) and rows[0] == 0 and rows[-1] == tel["t"].size - 1
             n += 1
     return n
+
+
+def test_one_energy_convention_in_summary_figure_and_printout(runs, tmp_path, capsys):
+    """residual = initial - final - dissipated + work in: summary.json, the energy figure's last
+    point and the run's printed line give the same number, with the same sign; the drives (the
+    latch closing, the retraction) are work in (>= 0 here), not negative dissipation."""
+    d = runs["paper"]
+    s = json.loads((d / "summary.json").read_text())
+    e = s["energy"]
+    assert set(e["work_in_J"]) == {"latch_closing", "retraction_drive"}
+    assert not set(e["work_in_J"]) & set(e["dissipated_J"])
+    assert all(v >= 0.0 for v in e["dissipated_J"].values())
+    assert e["work_in_J"]["latch_closing"] > 0.0 and e["work_in_J"]["retraction_drive"] > 0.0  # 3 s: retracting
+    want = (e["initial_kinetic_J"] + e["initial_stored_J"] - e["final_kinetic_J"] - e["final_stored_J"]
+            - sum(e["dissipated_J"].values()) + sum(e["work_in_J"].values()))
+    assert e["residual_J"] == pytest.approx(want, rel=1e-9, abs=1e-12)
+    tel = read_tel(d)
+    # the telemetry's own balance, row by row: E_total = E_kin + E_stored + E_diss - W_in
+    w_in = tel["W_in_latch_closing"] + tel["W_in_retraction_drive"]
+    np.testing.assert_allclose(tel["E_total"], tel["E_kin"] + tel["E_stored"] + tel["E_diss"] - w_in, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(tel["E_diss"], sum(tel[f"E_diss_{n}"] for n in e["dissipated_J"]), rtol=0, atol=1e-12)
+    fr = figures.energy(tel, s, tmp_path)
+    res = fr.data["residual"][figures.RESIDUAL]
+    assert res[-1] == pytest.approx(e["residual_J"], rel=1e-6, abs=1e-12)
+    assert {"W_in_latch_closing", "W_in_retraction_drive"} <= set(fr.data["energy"])
+    # the printed line: same number, same sign
+    out = tmp_path / "again"
+    assert main(["run", "paper", "--out", str(out), "--set", "run.duration=3"]) == 0
+    line = capsys.readouterr().out
+    printed = float(re.search(r"energy residual (\S+) J", line).group(1))
+    assert printed == pytest.approx(e["residual_J"], rel=1e-3)
+    assert re.search(r"\((\S+) relative\)", line).group(1) == f"{e['residual_rel']:.1e}"
 
 
 def test_figures_plot_the_columns_they_claim(runs, tmp_path):
@@ -229,8 +261,9 @@ def test_report_computes_what_the_summary_lacks_from_every_row(runs, tmp_path):
     assert q["maximum buffer stroke (compression)"].value == tel["buffer_stroke"].max()
     assert q["dissipated: buffer dampers"].value == tel["E_diss_buffer_dampers"][-1] - tel["E_diss_buffer_dampers"][0]
     res = tel["E_kin"][0] + tel["E_stored"][0] - tel["E_kin"][-1] - tel["E_stored"][-1] - sum(
-        tel[c][-1] - tel[c][0] for c in tel if c.startswith("E_diss_"))
-    assert q["residual (initial - final - dissipated)"].value == pytest.approx(res, abs=1e-12)
+        tel[c][-1] - tel[c][0] for c in tel if c.startswith("E_diss_")) + sum(
+        tel[c][-1] - tel[c][0] for c in tel if c.startswith("W_in_"))
+    assert q["residual (initial - final - dissipated + work in)"].value == pytest.approx(res, abs=1e-12)
     page = render_report(read_run_folder(d), [])
     assert f">{fmt_value(peak)}<" in page and ">telemetry<" in page
     fr = figures.wrench(tel, s, tmp_path / "w")

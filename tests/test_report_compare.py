@@ -178,7 +178,7 @@ def test_alignment_on_first_contact(runs, tmp_path):
     assert c.doc["alignment"]["method"] == "start" and abs(c.doc["time_shift_s"] - 0.2) <= DT
 
 
-def test_restitution_from_summary_or_the_rebound(runs, tmp_path):
+def test_restitution_from_summary_or_the_rebound(runs, tmp_path, capsys):
     def e(v):
         return lambda s: s.update(restitution=v)
 
@@ -196,6 +196,13 @@ def test_restitution_from_summary_or_the_rebound(runs, tmp_path):
     ref = -tel["v_AB_G_x"][i1] / tel["v_AB_G_x"][i0 - 1]
     assert r["a"] == pytest.approx(ref, rel=1e-12) and r["details"]["a"]["t_end"] == tel["t"][i1]
     assert r["details"]["a"]["v_before"] == pytest.approx(0.1, rel=1e-9)  # the approach speed of the preset
+    # the paper's probe is caught: still closing when the first contact ends, so e < 0, and the
+    # printed comparison says what a negative value means
+    assert r["a"] < 0.0 and "< 0 still closing" in r["meaning"]
+    capsys.readouterr()
+    assert main(["compare", str(runs["paper"]), str(runs["paper"]), "--out", str(tmp_path / "e")]) == 0
+    printed = capsys.readouterr().out
+    assert "restitution (rebound" in printed and "< 0 still closing" in " ".join(printed.split())
 
 
 def test_loop_energy_is_compared(runs, tmp_path):

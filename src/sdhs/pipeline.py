@@ -94,9 +94,10 @@ def execute(spec: Scenario, out_dir: Path, t_start: float | None = None, quiet: 
     if "captured" in mech:
         cap = f"captured at {mech['capture_time_s']:.3f} s, " if mech["captured"] else "not captured, "
     rel = "n/a" if e["residual_rel"] is None else f"{e['residual_rel']:.1e}"
+    res = "n/a" if e["residual_J"] is None else f"{e['residual_J']:.3e} J"
     headline = (
         f"{spec.name}: {summary['duration_s']:.3f} s simulated in {summary['wall_time_s']:.3f} s "
         f"({summary['realtime_factor']:.0f}x realtime), {result.end_reason}; {cap}"
-        f"energy residual {e['residual_J']:.3e} J ({rel} relative)"
+        f"energy residual {res} ({rel} relative)"
     )
     return Outcome(summary, paths, headline, failure)

@@ -96,7 +96,7 @@ def _print_table(doc: dict) -> None:
     con = Console(width=None if sys.stdout.isatty() else 132)
     con.print(t)
     en = doc["energy"]["terms_J"]
-    for k in ("initial_kinetic_J", "dissipated_total_J", "final_kinetic_J", "residual_J"):
+    for k in ("initial_kinetic_J", "dissipated_total_J", "work_in_total_J", "final_kinetic_J", "residual_J"):
         v = en.get(k) or {}
         con.print(f"{k}: A {_fmt(v.get('a'), 'J')}, B {_fmt(v.get('b'), 'J')}, B - A {_fmt(v.get('b_minus_a'), 'J')}")
     lj = doc["energy"]["loop_injected_J"]
@@ -107,3 +107,5 @@ def _print_table(doc: dict) -> None:
     if rs.get("reason"):
         line += f" ({rs['reason']})"
     con.print(line)
+    if rs.get("meaning"):
+        con.print(f"  {rs['meaning']}")

@@ -58,9 +58,10 @@ RIG_HEAD = ["k", "t", "code", "platform_state", "platform_fault_bits"]
 
 
 def rig_mechanism_columns(m: Model) -> tuple[list[str], list[str]]:
-    """Names of the mechanism's dissipation accumulators and telemetry values (docs/telemetry.md)."""
+    """Names of the mechanism's NDISS energy accumulators (dissipated, then the drives' work in)
+    and its telemetry values (docs/telemetry.md)."""
     kind = mechanism_types.by_code(m.mech_code)
-    names = outputs.column_names(kind.dissipation, kind.telemetry_names)
+    names = outputs.column_names(kind.dissipation, kind.telemetry_names, kind.drives)
     return names[outputs.C_DISS : outputs.C_DISS + NDISS], names[outputs.C_TEL : outputs.C_TEL + NTEL]
 
 

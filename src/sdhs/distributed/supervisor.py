@@ -39,6 +39,7 @@ from sdhs.loops import hil as hil_loop
 from sdhs.loops.result import END_KILLED, END_LOCKSTEP_TIMEOUT, RunResult, end_reason
 from sdhs.loops.summary import failure_of, summarize
 from sdhs.mechanism import types as mechanism_types
+from sdhs.mechanism.slots import D_DRIVES
 from sdhs.model import Model, build_model, make_data, platform_of
 from sdhs.telemetry.results import SCENARIO_FILE, write_results
 from sdhs.telemetry.recorder import read_stream_file
@@ -290,14 +291,17 @@ def merge_rows(m: Model, dcu, scu, rig) -> np.ndarray:
         r = data[j + 1]
         ir = _by_tick(rig, k)
         if ir is not None:
-            ediss = 0.0
+            ediss = win = 0.0
             for i, name in enumerate(diss_names):
                 r[outputs.C_DISS + i] = rig[name][ir]
-                ediss += rig[name][ir]
+                if i < D_DRIVES:
+                    ediss += rig[name][ir]
+                else:
+                    win += rig[name][ir]
             stored = rig["stored"][ir]
             r[outputs.C_ESTORED] = stored
             r[outputs.C_EDISS] = ediss
-            r[outputs.C_ETOTAL] = r[outputs.C_EKIN] + stored + ediss
+            r[outputs.C_ETOTAL] = r[outputs.C_EKIN] + stored + ediss - win
             for i, name in enumerate(tel_names):
                 r[outputs.C_TEL + i] = rig[name][ir]
             for i in range(6):

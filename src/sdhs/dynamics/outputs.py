@@ -1,8 +1,10 @@
 """Per-step outputs of the docking dynamics: the telemetry row and the DCU's platform location q.
 
 The row's layout is :data:`ROW` (docs/telemetry.md's column table is made from it): the base
-columns, then the mechanism's :data:`NDISS` energy accumulators (``E_diss_<element>``) and its
-:data:`NTEL` own values, named per type (:func:`column_names`).
+columns, then the mechanism's energy accumulators (its dissipative elements' ``E_diss_<element>``,
+then its drives' ``W_in_<drive>``) and its :data:`NTEL` own values, named per type
+(:func:`column_names`). The energy balance of a row: ``E_total = E_kin + E_stored + E_diss - W_in``
+is constant, where ``W_in`` is the sum of the ``W_in_<drive>`` columns.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from sdhs.dynamics.two_body import (
 from sdhs.layout import Block, Layout, quat, scalar, vec3
 from sdhs.math.rotations import R_to_cardan_yzx
 from sdhs.mechanism import dispatch as mechanism
-from sdhs.mechanism.slots import NAUX, NDISS, NTEL, NXM
+from sdhs.mechanism.slots import D_DRIVES, NAUX, NDISS, NDRIVE, NTEL, NXM
 
 ROW = Layout("telemetry.row", [
     scalar("t", "s", "time"),
@@ -52,11 +54,12 @@ ROW = Layout("telemetry.row", [
     vec3("M_S_S", "N m", "S", "its moment about S"),
     scalar("E_kin", "J", "kinetic energy of both bodies"),
     scalar("E_stored", "J", "energy stored in the mechanism's springs"),
-    scalar("E_diss", "J", "energy the mechanism's elements have taken out so far (drives negative)"),
-    scalar("E_total", "J", "E_kin + E_stored + E_diss (constant to the integrator's accuracy)"),
+    scalar("E_diss", "J", "energy the mechanism's dissipative elements have taken out so far"),
+    scalar("E_total", "J", "E_kin + E_stored + E_diss - W_in, W_in the sum of the W_in_<drive> columns (constant to the integrator's accuracy)"),
     vec3("P_N", "N s", "N", "total linear momentum"),
     vec3("L_N", "N m s", "N", "total angular momentum about N's origin"),
-    Block("E_diss_element", NDISS, "J", "", "energy taken out so far by each element of the mechanism (named per type)"),
+    Block("E_diss_element", D_DRIVES, "J", "", "energy taken out so far by each dissipative element of the mechanism (named per type)"),
+    Block("W_in_drive", NDRIVE, "J", "", "work put in so far by each drive of the mechanism (named per type)"),
     Block("mechanism", NTEL, "-", "", "the mechanism type's own values (named per type)"),
 ])
 C_T = ROW.at("t")
@@ -74,7 +77,8 @@ C_EDISS = ROW.at("E_diss")
 C_ETOTAL = ROW.at("E_total")
 C_PN = ROW.at("P_N")
 C_LN = ROW.at("L_N")
-C_DISS = ROW.at("E_diss_element")
+C_DISS = ROW.at("E_diss_element")  #: the NDISS accumulators: D_DRIVES dissipated, then NDRIVE drives' work
+C_WIN = ROW.at("W_in_drive")
 C_TEL = ROW.at("mechanism")
 NCOL = ROW.size
 NBASE = C_DISS
@@ -82,11 +86,12 @@ BASE_COLUMNS: list[str] = ROW.columns()[:NBASE]
 assert C_PAB - C_BODIES == NBODY
 
 
-def column_names(diss_names=(), tel_names=()) -> list[str]:
-    """All NCOL column names (unused mechanism slots named ``diss_i`` / ``mech_i``)."""
-    d = [f"E_diss_{diss_names[i]}" if i < len(diss_names) else f"diss_{i}" for i in range(NDISS)]
+def column_names(diss_names=(), tel_names=(), drive_names=()) -> list[str]:
+    """All NCOL column names (unused mechanism slots named ``diss_i`` / ``drive_j`` / ``mech_i``)."""
+    d = [f"E_diss_{diss_names[i]}" if i < len(diss_names) else f"diss_{i}" for i in range(D_DRIVES)]
+    w = [f"W_in_{drive_names[j]}" if j < len(drive_names) else f"drive_{j}" for j in range(NDRIVE)]
     m = [tel_names[i] if i < len(tel_names) else f"mech_{i}" for i in range(NTEL)]
-    return BASE_COLUMNS + d + m
+    return BASE_COLUMNS + d + w + m
 
 
 def _row_telemetry(src, md, aux, mws, out):
@@ -139,13 +144,17 @@ def record_row(dyn, bp, src, x, md, t, stored, ws, wm, mws, xi, out, row):
         row[C_PGP + i] = out[i]
     ekin = kinetic_energy(bp, xi)
     ediss = 0.0
-    for i in range(NDISS):
+    for i in range(D_DRIVES):
         row[C_DISS + i] = x[AUX + NXM + i]
         ediss += x[AUX + NXM + i]
+    win = 0.0
+    for i in range(D_DRIVES, NDISS):
+        row[C_DISS + i] = x[AUX + NXM + i]
+        win += x[AUX + NXM + i]
     row[C_EKIN] = ekin
     row[C_ESTORED] = stored
     row[C_EDISS] = ediss
-    row[C_ETOTAL] = ekin + stored + ediss
+    row[C_ETOTAL] = ekin + stored + ediss - win
     momentum(bp, xi, out)
     for i in range(6):
         row[C_PN + i] = out[i]

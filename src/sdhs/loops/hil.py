@@ -30,7 +30,7 @@ from sdhs.layout import Block, Layout, scalar
 from sdhs.loops.result import END_NO_CONTACT, END_NONFINITE, RunResult, end_reason
 from sdhs.math.rotations import R_to_cardan_yzx
 from sdhs.mechanism import types as mechanism_types
-from sdhs.mechanism.slots import NDISS, NTEL, NXM
+from sdhs.mechanism.slots import D_DRIVES, NDISS, NTEL, NXM
 from sdhs.model import Data, Model, ModelError, has_hil, make_data, platform_of, scenario_of
 from sdhs.model.model import (
     DST_ACTIVE,
@@ -94,12 +94,16 @@ def hil_row(m, d, t, active, lflags, row):
     outputs.record_row(m.dynamics, m.body, src, d.x, d.md, t, stored, d.ws, d.wm, d.mws, d.xi, d.out, row)
     rig = d.rig
     ediss = 0.0
-    for i in range(NDISS):
+    for i in range(D_DRIVES):
         row[outputs.C_DISS + i] = d.aux[NXM + i]
         ediss += d.aux[NXM + i]
+    win = 0.0
+    for i in range(D_DRIVES, NDISS):
+        row[outputs.C_DISS + i] = d.aux[NXM + i]
+        win += d.aux[NXM + i]
     row[outputs.C_ESTORED] = rig[RIG_STORED]
     row[outputs.C_EDISS] = ediss
-    row[outputs.C_ETOTAL] = row[outputs.C_EKIN] + rig[RIG_STORED] + ediss
+    row[outputs.C_ETOTAL] = row[outputs.C_EKIN] + rig[RIG_STORED] + ediss - win
     rig_telemetry(m, d, row[outputs.C_TEL : outputs.C_TEL + NTEL])
     for i in range(6):
         row[H_QCMD + i] = d.q_cmd[i]
@@ -157,7 +161,7 @@ def hil_columns(m: Model) -> list[str]:
     """The HIL telemetry's column names for a Model: the ideal loop's columns of its mechanism
     type, then :data:`HIL_COLUMNS`."""
     kind = mechanism_types.by_code(m.mech_code)
-    return outputs.column_names(kind.dissipation, kind.telemetry_names) + list(HIL_COLUMNS)
+    return outputs.column_names(kind.dissipation, kind.telemetry_names, kind.drives) + list(HIL_COLUMNS)
 
 
 def hil_initial(m: Model, d: Data, row) -> None:

@@ -144,5 +144,5 @@ def run_ideal(m: Model, progress: Callable[[int, int], None] | None = None, prep
     re = m.record_every
     n_used = k // re + 1 + (1 if (code != END_OK and k % re) else 0)
     kind = mechanism_types.by_code(m.mech_code)
-    cols = outputs.column_names(kind.dissipation, kind.telemetry_names)
+    cols = outputs.column_names(kind.dissipation, kind.telemetry_names, kind.drives)
     return RunResult(m, cols, rec[:n_used], k, code, end_reason(code, kind.end_reasons), wall, {"md": d.md, "x": d.x})

@@ -68,6 +68,27 @@ def docking_summary(kind, md: np.ndarray, columns: list[str], data: np.ndarray, 
     return out
 
 
+def energy_balance(e0_kin: float, e0_st: float, e1_kin: float, e1_st: float, dissipated: dict,
+                   work_in: dict) -> dict:
+    """summary.json's ``energy``: the run's energy balance (J). ``residual_J`` = initial - final -
+    dissipated + work put in by the drives (kinetic and stored; > 0: energy lost that no element
+    accounts for, < 0: energy created), ``residual_rel`` = residual / (initial + work in), None
+    (printed "n/a") when that is not positive. The report's energy figure draws the same residual,
+    E_total(0) - E_total(t)."""
+    e_in = e0_kin + e0_st + sum(work_in.values())
+    residual = e0_kin + e0_st - (e1_kin + e1_st) - sum(dissipated.values()) + sum(work_in.values())
+    return {
+        "initial_kinetic_J": e0_kin,
+        "initial_stored_J": e0_st,
+        "final_kinetic_J": e1_kin,
+        "final_stored_J": e1_st,
+        "dissipated_J": dissipated,
+        "work_in_J": work_in,
+        "residual_J": residual,
+        "residual_rel": residual / e_in if e_in > 0 else None,
+    }
+
+
 def _vec(a) -> list[float]:
     return [float(v) for v in a]
 
@@ -77,15 +98,23 @@ def summarize(r: RunResult, startup_s: float | None = None) -> dict:
     m = r.model
     spec = scenario_of(m)
     kind = mechanism_types.by_code(m.mech_code)
-    first, last = r.data[0], r.data[-1]
     c = r.columns.index
+    last = r.data[-1]
+    # a HIL run's virtual bodies move from the DCU's start (first touch): its energy balance starts there
+    i0, started = 0, True
+    if "dcu_active" in r.columns:
+        active = r.data[:, c("dcu_active")] > 0
+        started = bool(active.any())
+        i0 = int(np.argmax(active)) if started else r.data.shape[0] - 1
+    first = r.data[i0]
     e0_kin, e0_st = float(first[c("E_kin")]), float(first[c("E_stored")])
     e1_kin, e1_st = float(last[c("E_kin")]), float(last[c("E_stored")])
     diss = {}
     for i, name in enumerate(kind.dissipation):
         diss[name] = float(last[outputs.C_DISS + i] - first[outputs.C_DISS + i])
-    e_in = e0_kin + e0_st
-    residual = e_in - (e1_kin + e1_st + sum(diss.values()))
+    work = {}
+    for j, name in enumerate(kind.drives):
+        work[name] = float(last[outputs.C_WIN + j] - first[outputs.C_WIN + j])
     P0, P1 = first[outputs.C_PN : outputs.C_PN + 3], last[outputs.C_PN : outputs.C_PN + 3]
     L0, L1 = first[outputs.C_LN : outputs.C_LN + 3], last[outputs.C_LN : outputs.C_LN + 3]
     # linear momentum drift relative to the sum of the bodies' momentum magnitudes at t0
@@ -106,15 +135,7 @@ def summarize(r: RunResult, startup_s: float | None = None) -> dict:
         "wall_time_s": r.wall_s,
         "realtime_factor": t_sim / r.wall_s if r.wall_s > 0 else None,
         "us_per_step": 1e6 * r.wall_s / r.steps if r.steps else None,
-        "energy": {
-            "initial_kinetic_J": e0_kin,
-            "initial_stored_J": e0_st,
-            "final_kinetic_J": e1_kin,
-            "final_stored_J": e1_st,
-            "dissipated_J": diss,
-            "residual_J": residual,
-            "residual_rel": residual / e_in if e_in > 0 else None,
-        },
+        "energy": {**energy_balance(e0_kin, e0_st, e1_kin, e1_st, diss, work), "from_s": float(first[c("t")])},
         "momentum": {
             "P_N_initial": _vec(P0),
             "P_N_final": _vec(P1),
@@ -124,6 +145,8 @@ def summarize(r: RunResult, startup_s: float | None = None) -> dict:
             "L_drift_rel": float(np.linalg.norm(L1 - L0) / l_scale),
         },
     }
+    if not started:  # the DCU never started: no balance to draw up (null, printed n/a)
+        out["energy"].update(residual_J=None, residual_rel=None, from_s=None)
     out["mechanism"] = docking_summary(kind, r.extra["md"], r.columns, r.data, r.end_code)
     if startup_s is not None:
         out["startup_s"] = startup_s

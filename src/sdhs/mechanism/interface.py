@@ -59,8 +59,10 @@ class MechanismType:
     ``spec``: its scenario schema (pydantic, :mod:`sdhs.config.mechanisms`); ``params``: the
     NamedTuple class of its compiled constants (the dispatch's compile-time tag);
     ``build(spec, p_AG_A, R_AG) -> Built``; ``wrench``, ``update``, ``telemetry``: its kernels
-    (module docstring); ``dissipation``: the names of its energy accumulators ``aux[NXM + i]``
-    (telemetry ``E_diss_<name>``, J); ``columns``: its telemetry columns; ``phases``: the names of
+    (module docstring); ``dissipation``: the names of its dissipative elements' energy
+    accumulators ``aux[NXM + i]`` (telemetry ``E_diss_<name>``, J, taken out); ``drives``: the names
+    of its drives' work accumulators ``aux[NXM + D_DRIVES + j]`` (telemetry ``W_in_<name>``, J, put
+    in; :mod:`sdhs.mechanism.slots`); ``columns``: its telemetry columns; ``phases``: the names of
     its phase codes (``md[phase_slot]``), empty for a type without phases; ``captured_phases``:
     those in which the mechanism holds the bodies together; ``failure_phases``: those a failed
     docking ends in; ``event_slots``: event name -> md
@@ -80,6 +82,7 @@ class MechanismType:
     update: Callable
     telemetry: Callable
     dissipation: tuple[str, ...] = ()
+    drives: tuple[str, ...] = ()
     columns: tuple[Column, ...] = ()
     phases: tuple[str, ...] = ()
     captured_phases: tuple[str, ...] = ()

@@ -71,6 +71,7 @@ from sdhs.mechanism.interface import Built, Column, MechanismType
 from sdhs.mechanism.relative_pose import pose_of_q_in_c_tuples, wrench_on_b_tuple
 from sdhs.mechanism.slots import (
     AUX,
+    D_DRIVES,
     END_ALIGNED,
     END_BOUNCED_OFF,
     END_ESCAPED,
@@ -254,9 +255,12 @@ X_R = STATES.at("retraction")
 
 DISS_NAMES = (
     "tip_normal", "tip_friction", "rod_normal", "rod_friction", "pawl_damper", "joint_damper",
-    "buffer_dampers", "aligning_damper", "latch_closing", "retraction_drive",
+    "buffer_dampers", "aligning_damper",
 )
-D_TIP_N, D_TIP_T, D_ROD_N, D_ROD_T, D_PAWL, D_JOINT, D_BUFFER, D_BEND, D_LATCH, D_DRIVE = range(len(DISS_NAMES))
+D_TIP_N, D_TIP_T, D_ROD_N, D_ROD_T, D_PAWL, D_JOINT, D_BUFFER, D_BEND = range(len(DISS_NAMES))
+#: the drives' work in (J), accumulators D_DRIVES + j: the closing jaws, the retraction motor
+DRIVE_NAMES = ("latch_closing", "retraction_drive")
+D_LATCH, D_DRIVE = D_DRIVES, D_DRIVES + 1
 
 NSEG = 4  #: tip contact segments: flange, cone, bore, bottom
 DIAG = Layout("probe_cone.diag", [
@@ -324,6 +328,7 @@ COLUMNS = (
 )
 TEL_NAMES = tuple(c.name for c in COLUMNS)
 assert len(COLUMNS) <= NTEL and len(DISS_NAMES) <= AUX.block("dissipated").size
+assert len(DRIVE_NAMES) <= AUX.block("drive_work").size
 
 
 class ProbeConeParams(NamedTuple):
@@ -683,9 +688,10 @@ def probe_cone_terms(mp, md, aux, px, py, pz, R0, R1, R2, R3, R4, R5, R6, R7, R8
         energy += 0.5 * kj * e2 + 0.5 * ka * s_b * s_b + ustop + 0.5 * kl * (d1 * d1 + d2 * d2)
         da[do + NXM + D_JOINT] += cj * (vh0 * vh0 + vh1 * vh1 + vh2 * vh2)
         da[do + NXM + D_BUFFER] += ca * s_dot * s_dot + cl * (d1_dot * d1_dot + d2_dot * d2_dot)
-        da[do + NXM + D_DRIVE] += (ka * s_b + ca * s_dot + fstop) * r_dot
-        # the closing jaws stiffen the joint and the aligning spring: -dU/dlam lam_dot (<= 0)
-        da[do + NXM + D_LATCH] -= 0.5 * mp[P_KJ] * e2 * flam_dot
+        # the motor's work in: it shortens the buffer's rest length against the buffer's force
+        da[do + NXM + D_DRIVE] -= (ka * s_b + ca * s_dot + fstop) * r_dot
+        # the closing jaws stiffen the joint and the aligning spring: work in dU/dlam lam_dot (>= 0)
+        da[do + NXM + D_LATCH] += 0.5 * mp[P_KJ] * e2 * flam_dot
         # ---- aligning torsion spring-damper on the angle between u and a
         cx_ = ay * u2 - az * u1
         cy_ = az * u0 - ax * u2
@@ -705,7 +711,7 @@ def probe_cone_terms(mp, md, aux, px, py, pz, R0, R1, R2, R3, R4, R5, R6, R7, R8
         W5 += m2
         energy += 0.5 * kth * th * th
         da[do + NXM + D_BEND] += cth * (wp0 * wp0 + wp1 * wp1 + wp2 * wp2)
-        da[do + NXM + D_LATCH] -= 0.5 * mp[P_KTH] * th * th * flam_dot
+        da[do + NXM + D_LATCH] += 0.5 * mp[P_KTH] * th * th * flam_dot
         da[do + X_S] = s_dot
         da[do + X_D1] = d1_dot
         da[do + X_D2] = d2_dot
@@ -1095,6 +1101,7 @@ TYPE = MechanismType(
     update=update,
     telemetry=telemetry,
     dissipation=DISS_NAMES,
+    drives=DRIVE_NAMES,
     columns=COLUMNS,
     phases=PHASE_NAMES,
     captured_phases=("captured", "cushioning_aligning", "aligned"),

@@ -5,9 +5,10 @@ telemetry row and datagrams keep one layout; a type uses the first slots of each
 (its module's layouts, :mod:`sdhs.mechanism.types`):
 
 * ``aux`` (:data:`NAUX`): the continuous states integrated with the bodies: :data:`NXM` of the
-  type's own, then :data:`NDISS` energy accumulators (J), the energy each element has taken out
-  of the bodies and springs (>= 0 for dampers and friction; negative for drives that put energy
-  in, such as a latch closing or a retraction);
+  type's own, then :data:`NDISS` energy accumulators (J): first the energy each dissipative
+  element (dampers, friction) has taken out of the bodies and springs (>= 0), then, in the last
+  :data:`NDRIVE` slots (from :data:`D_DRIVES`), the work each drive (a latch closing, a retraction
+  motor) has put in; E_kin + E_stored + dissipated - drive work is constant;
 * ``md`` (:data:`ND`): the discrete state (flags, phase, event times), changed only by the
   type's ``update`` between steps;
 * the telemetry values (:data:`NTEL`) a type adds to every row;
@@ -22,7 +23,9 @@ from __future__ import annotations
 from sdhs.layout import Block, Layout
 
 NXM = 8  #: continuous mechanism states in aux
-NDISS = 12  #: dissipation accumulators in aux (J)
+NDISS = 12  #: energy accumulators in aux (J): dissipative elements, then the drives
+NDRIVE = 2  #: of these, the last NDRIVE: work the type's drives have put in (J)
+D_DRIVES = NDISS - NDRIVE  #: the first drive accumulator (aux[NXM + D_DRIVES + j])
 NAUX = NXM + NDISS
 ND = 32  #: discrete state slots
 NTEL = 20  #: mechanism telemetry columns
@@ -30,7 +33,8 @@ NWS = 128  #: scratch length
 
 AUX = Layout("mechanism.aux", [
     Block("states", NXM, "-", "", "the type's own continuous states (its module names them)"),
-    Block("dissipated", NDISS, "J", "", "energy each element has taken out of the bodies and springs"),
+    Block("dissipated", D_DRIVES, "J", "", "energy each dissipative element has taken out of the bodies and springs"),
+    Block("drive_work", NDRIVE, "J", "", "work each drive (a latch closing, a retraction motor) has put in"),
 ])
 
 #: Scratch regions: Q's pose relative to C where a type kernel reads it from ws (plane contact),

@@ -111,13 +111,13 @@ class ReadOnlyGuard:
         await PlainTextResponse(text, status_code=status)(scope, receive, send)
 
 
-def create_app(live_state=None, replay=None, speed: float = 1.0, allowed_hosts: set[str] | None = None, push_hz: float = PUSH_HZ):
+def create_app(live_state=None, replay=None, speed: float = 1.0, paused: bool = False, allowed_hosts: set[str] | None = None, push_hz: float = PUSH_HZ):
     """The ASGI app for a live :class:`sdhs.monitor.live.LiveState` or a :class:`sdhs.monitor.replay.ReplayData`."""
     if (live_state is None) == (replay is None):
         raise ValueError("monitor: give exactly one of live_state and replay")
     mode = "live" if live_state is not None else "replay"
     plotly_path = plotly_js_path()
-    replay_meta = replay.meta_json(speed) if replay is not None else None
+    replay_meta = replay.meta_json(speed, autoplay=not paused) if replay is not None else None
     replay_bytes = replay.payload() if replay is not None else None
 
     async def index(request):

@@ -42,9 +42,9 @@ class ReplayData:
     def rows(self) -> int:
         return int(self.data.shape[1])
 
-    def meta_json(self, speed: float) -> dict:
+    def meta_json(self, speed: float, autoplay: bool = True) -> dict:
         """The ``/replay/meta.json`` document (JSON-safe): columns, row counts and stride, time
-        span (s), replay ``speed``, summary, faults, link statistics, leg stroke limits, the
+        span (s), replay ``speed``, ``autoplay`` (the page starts playing when it opens), summary, faults, link statistics, leg stroke limits, the
         mechanism's phases (all, captured, failure), the platform states and fault bits, the 3D
         view's base joints."""
         from sdhs.monitor.platform_view import PlatformView
@@ -65,6 +65,7 @@ class ReplayData:
                 "t_start": float(t[0]) if self.rows else 0.0,
                 "t_end": float(t[-1]) if self.rows else 0.0,
                 "speed": speed,
+                "autoplay": bool(autoplay),
                 "summary": self.summary,
                 "faults": self.faults,
                 "links": monitor_columns.links_from_summary(self.summary),

@@ -99,6 +99,7 @@ def serve(
     host: str = "127.0.0.1",
     port: int = DEFAULT_PORT,
     allow_remote: bool = False,
+    paused: bool = False,
     ready_fd: int | None = None,
     parent_pid: int | None = None,
     nice: int = 0,
@@ -107,7 +108,8 @@ def serve(
     """Serve the monitor until SIGINT/SIGTERM (or the parent ``parent_pid`` is gone).
 
     Exactly one of ``publishers`` (live: HOST:PORT of telemetry publishers) and ``replay_dir``
-    (a results folder). ``port`` 0 picks a free port; the URL is announced with ``announce``
+    (a results folder; the page plays it when it opens, from the start at ``speed``, unless
+    ``paused``). ``port`` 0 picks a free port; the URL is announced with ``announce``
     and, if ``ready_fd`` is given, written to that file descriptor as one line (then closed).
     Raises ValueError (message starting with the option) for bad arguments.
     """
@@ -142,7 +144,7 @@ def serve(
             data = load_results(replay_dir)
         except ValueError as e:
             raise ValueError("--replay: " + str(e).removeprefix("run_dir: ")) from None
-        app_kw = {"replay": data, "speed": float(speed)}
+        app_kw = {"replay": data, "speed": float(speed), "paused": bool(paused)}
     allowed = None if remote else LOOPBACK_NAMES | {host.lower().strip("[]")}
     app = create_app(allowed_hosts=allowed, **app_kw)
     sock = _bind(host, int(port))
@@ -213,6 +215,7 @@ def start_monitor_process(
     *,
     replay_dir: str | Path | None = None,
     speed: float = 1.0,
+    paused: bool = False,
     allow_remote: bool = False,
     timeout_s: float = 30.0,
     nice: int = CHILD_NICE,
@@ -229,7 +232,7 @@ def start_monitor_process(
     for h, p in publishers or ():
         args += ["--attach", f"[{h}]:{int(p)}" if ":" in h else f"{h}:{int(p)}"]
     if replay_dir is not None:
-        args += ["--replay", str(replay_dir), "--speed", repr(float(speed))]
+        args += ["--replay", str(replay_dir), "--speed", repr(float(speed))] + (["--paused"] if paused else [])
     args += ["--host", host, "--port", str(int(port)), "--parent-pid", str(os.getpid()), "--nice", str(int(nice)), "--quiet"]
     if allow_remote:
         args.append("--allow-remote")
@@ -287,6 +290,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--attach", action="append", default=[], metavar="HOST:PORT")
     ap.add_argument("--replay", metavar="RUN_DIR")
     ap.add_argument("--speed", type=float, default=1.0)
+    ap.add_argument("--paused", action="store_true")
     ap.add_argument("--host", default="127.0.0.1")
     ap.add_argument("--port", type=int, default=DEFAULT_PORT)
     ap.add_argument("--allow-remote", action="store_true")
@@ -301,6 +305,7 @@ def main(argv: list[str] | None = None) -> int:
             publishers=pubs or None,
             replay_dir=a.replay,
             speed=a.speed,
+            paused=a.paused,
             host=a.host,
             port=a.port,
             allow_remote=a.allow_remote,

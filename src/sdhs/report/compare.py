@@ -236,6 +236,11 @@ def _energy_terms(e: dict) -> dict[str, float | None]:
     out["dissipated_total_J"] = float(sum(vals)) if diss and all(v is not None for v in vals) else None
     for name, v in diss.items():
         out[f"dissipated_J.{name}"] = number(v)
+    work = e.get("work_in_J") if isinstance(e.get("work_in_J"), dict) else {}
+    wvals = [number(v) for v in work.values()]
+    out["work_in_total_J"] = float(sum(wvals)) if e and all(v is not None for v in wvals) else None
+    for name, v in work.items():
+        out[f"work_in_J.{name}"] = number(v)
     return out
 
 
@@ -266,16 +271,27 @@ def energy_comparison(a: RunFolder, b: RunFolder) -> dict:
     }
 
 
+#: what the rebound ratio's value says, printed with it
+REBOUND_MEANING = (
+    "e = -v_AB_G_x after / before the first contact, v_AB_G_x the closing speed along G's x: 1 elastic, "
+    "0 the bodies leave the contact together, < 0 still closing when the contact force ends (the "
+    "probe slid on or was caught), > 1 energy gained"
+)
+SUMMARY_MEANING = "the coefficient the runs' summary.json give (its own definition)"
+
+
 def restitution_comparison(a: RunFolder, b: RunFolder) -> dict:
     """Restitution of both runs: summary.json's coefficient if both give one, else the rebound
     velocity ratio of the first contact (:func:`sdhs.report.metrics.rebound_ratio`). Returns
-    {method, a, b, b_minus_a, reason} (and ``details`` for the rebound ratio)."""
+    {method, meaning, a, b, b_minus_a, reason} (and ``details`` for the rebound ratio)."""
     ra, rb = restitution_value(a.summary), restitution_value(b.summary)
     if ra is not None and rb is not None:
-        return {"method": "summary.json restitution", "a": ra, "b": rb, "b_minus_a": rb - ra, "reason": None}
+        return {"method": "summary.json restitution", "meaning": SUMMARY_MEANING, "a": ra, "b": rb,
+                "b_minus_a": rb - ra, "reason": None}
     ea, eb = rebound_ratio(a.tel, a.summary), rebound_ratio(b.tel, b.summary)
     out = {
         "method": "rebound velocity ratio -v_AB_G_x(after) / v_AB_G_x(before) of the first contact",
+        "meaning": REBOUND_MEANING,
         "a": ea["value"], "b": eb["value"], "b_minus_a": _diff(ea["value"], eb["value"]), "reason": None,
         "details": {"a": ea, "b": eb},
     }
@@ -443,6 +459,8 @@ def render_compare(doc: dict, fig: FigureResult | None) -> str:
     parts.append("<h2>Restitution</h2>")
     parts.append(f"<p>{e(rs['method'])}: {e(la)} {e(_f(rs.get('a')))}, {e(lb)} {e(_f(rs.get('b')))}, "
                  f"B - A {e(_f(rs.get('b_minus_a')))}.{(' ' + e(rs['reason'])) if rs.get('reason') else ''}</p>")
+    if rs.get("meaning"):
+        parts.append(f'<p class="muted">{e(rs["meaning"])}.</p>')
     if doc.get("notes"):
         parts.append("<h2>Notes</h2><ul>" + "".join(f"<li>{e(n)}</li>" for n in doc["notes"]) + "</ul>")
     return page(f"sdhs comparison: {la} vs {lb}", "\n".join(parts))

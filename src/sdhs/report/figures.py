@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from sdhs.report.decimation import MAX_POINTS, minmax_rows
-from sdhs.report.metrics import E_DISS_PREFIX, LOOP_ENERGY, diss_elements
+from sdhs.report.metrics import E_DISS_PREFIX, LOOP_ENERGY, W_IN_PREFIX, diss_elements, drive_elements
 from sdhs.report.phases import PhaseSegment, phase_segments
 
 #: the paper's Fig. 7: panel key, column, title, unit
@@ -260,17 +260,31 @@ def buffer(tel: dict, summary: dict, fig_dir: Path, max_points: int = MAX_POINTS
     return r
 
 
-RESIDUAL = "E_total - E_total(0)"
+RESIDUAL = "E_total(t0) - E_total"
 _ELEMENT_COLOURS = ("#1b9e77", "#7570b3", "#e7298a", "#66a61e", "#e6ab02", "#a6761d", "#17becf", "#8c564b", "#bcbd22", "#666666")
 
 
+def energy_residual(tel: dict, summary: dict) -> np.ndarray:
+    """The residual E_total(t0) - E_total(t) from the balance's start t0 (summary.json's
+    ``energy.from_s``: 0, or a HIL run's DCU start), NaN before it: at the last row, the
+    summary's ``residual_J``."""
+    e = tel["E_total"]
+    t0 = (summary.get("energy") or {}).get("from_s") if isinstance(summary.get("energy"), dict) else None
+    i0 = 0 if t0 is None else min(int(np.searchsorted(tel["t"], float(t0) - 1e-9)), e.size - 1)
+    res = np.full(e.shape, np.nan)
+    res[i0:] = e[i0] - e[i0:]
+    return res
+
+
 def energy(tel: dict, summary: dict, fig_dir: Path, max_points: int = MAX_POINTS) -> FigureResult:
-    """The energy budget over time (J): E_kin, E_stored, each E_diss_<element> (elements that
-    stay zero are listed, not drawn), E_diss, E_total; on a second axis the residual
-    E_total - E_total(0) and, for hil runs, E_loop. Panels "energy" and "residual"."""
+    """The energy budget over time (J): E_kin, E_stored, each E_diss_<element> and each drive's
+    work in W_in_<drive> (those that stay zero are listed, not drawn), E_diss, E_total; on a second
+    axis the residual E_total(t0) - E_total = initial - now - dissipated + work in
+    (:func:`energy_residual`; summary.json's ``residual_J`` at the last row) and, for hil runs, E_loop. Panels "energy" and "residual"."""
     r = FigureResult("energy", "Energy budget")
     main = [c for c in ("E_kin", "E_stored") if c in tel]
     elements = diss_elements(tel)
+    drives = drive_elements(tel)
     if not main and not elements and "E_total" not in tel:
         r.notes.append("energy: not drawn: no E_kin / E_stored / E_diss_* / E_total columns in the telemetry")
         return r
@@ -292,17 +306,28 @@ def energy(tel: dict, summary: dict, fig_dir: Path, max_points: int = MAX_POINTS
         d.line(ax, "energy", col, label=f"dissipated: {e.replace('_', ' ')}", color=_ELEMENT_COLOURS[k % len(_ELEMENT_COLOURS)],
                lw=0.9, ls="-.")
         k += 1
+    idle = []
+    for e in drives:
+        col = W_IN_PREFIX + e
+        if not np.any(tel[col]):
+            idle.append(e)
+            continue
+        d.line(ax, "energy", col, label=f"work in: {e.replace('_', ' ')}", color=_ELEMENT_COLOURS[k % len(_ELEMENT_COLOURS)],
+               lw=0.9, ls=(0, (5, 2, 1, 2)))
+        k += 1
     if zero:
         r.notes.append("energy: elements that dissipate nothing in this run (not drawn): " + ", ".join(zero))
+    if idle:
+        r.notes.append("energy: drives that put nothing in in this run (not drawn): " + ", ".join(idle))
     if "E_diss" in tel:
         d.line(ax, "energy", "E_diss", label=f"{labels['E_diss']} E_diss", color="0.35", lw=1.0, ls="--")
     ax.set_ylabel("energy (J)")
     _time_axis(ax)
     if "E_total" in tel:
         d.line(ax, "energy", "E_total", label=f"{labels['E_total']} E_total", color="k", lw=1.6)
-        res = tel["E_total"] - tel["E_total"][0]
+        res = energy_residual(tel, summary)
         ax2 = ax.twinx()
-        d.line(ax2, "residual", RESIDUAL, y=res, label="residual E_total - E_total(0)", color="C3", lw=0.9, ls=":")
+        d.line(ax2, "residual", RESIDUAL, y=res, label="residual E_total(t0) - E_total, t0 the balance's start", color="C3", lw=0.9, ls=":")
         if LOOP_ENERGY in tel:
             d.line(ax2, "residual", LOOP_ENERGY, label="injected by the loop E_loop", color="C4", lw=0.9, ls="--")
         ax2.set_ylabel("residual, E_loop (J)" if LOOP_ENERGY in tel else "residual (J)", color="C3")
@@ -318,7 +343,7 @@ def energy(tel: dict, summary: dict, fig_dir: Path, max_points: int = MAX_POINTS
         h2, l2 = ax2.get_legend_handles_labels()
         handles, lab = handles + h2, lab + l2
     ax.legend(handles, lab, fontsize=7, loc="center left", bbox_to_anchor=(1.08, 0.5), frameon=False)
-    ax.set_title("kinetic + stored + dissipated = total; residual = total - total at t = 0", fontsize=9)
+    ax.set_title("total = kinetic + stored + dissipated - work in; residual = initial - now - dissipated + work in", fontsize=9)
     _suptitle(d.fig, "Energy budget", summary)
     phase_legend(d.fig, segs)
     d.save(fig_dir)

@@ -120,10 +120,13 @@ def report_quantities(tel: dict, summary: dict) -> list[Quantity]:
         vals = [number(v) for v in diss.values()]
         if diss and all(v is not None for v in vals):
             add("energy", "dissipated: all elements", float(sum(vals)), "J", src)
+        work = e.get("work_in_J") if isinstance(e.get("work_in_J"), dict) else {}
+        for name, v in work.items():
+            add("energy", f"work in: {name.replace('_', ' ')}", v, "J", src)
         add("energy", "final stored", e.get("final_stored_J"), "J", src)
         add("energy", "final kinetic", e.get("final_kinetic_J"), "J", src)
-        add("energy", "residual (initial - final - dissipated)", e.get("residual_J"), "J", src)
-        add("energy", "residual, relative to the initial energy", e.get("residual_rel"), "", src)
+        add("energy", "residual (initial - final - dissipated + work in)", e.get("residual_J"), "J", src)
+        add("energy", "residual, relative to initial + work in", e.get("residual_rel"), "", src)
     el = loop_energy(tel)
     if el is not None:
         add("energy", "injected by the loop (E_loop, end - start)", el, "J", "telemetry")

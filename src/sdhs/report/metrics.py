@@ -17,8 +17,10 @@ from sdhs.report.phases import (
     summary_phase_times,
 )
 from sdhs.report.values import number
+from sdhs.loops.summary import energy_balance
 
 E_DISS_PREFIX = "E_diss_"
+W_IN_PREFIX = "W_in_"
 LOOP_ENERGY = "E_loop"  #: energy injected by a HIL loop so far (J), hil runs only
 
 
@@ -68,9 +70,15 @@ def diss_elements(tel: dict) -> list[str]:
     return [c[len(E_DISS_PREFIX):] for c in tel if c.startswith(E_DISS_PREFIX)]
 
 
+def drive_elements(tel: dict) -> list[str]:
+    """Names of the drives with a ``W_in_<name>`` column (work put in), in column order."""
+    return [c[len(W_IN_PREFIX):] for c in tel if c.startswith(W_IN_PREFIX)]
+
+
 def energy_budget(tel: dict, summary: dict) -> tuple[dict, str]:
     """(energy budget in summary.json's ``energy`` layout, source). From summary.json if it has
-    one, else from the telemetry's first and last rows (``E_kin``, ``E_stored``, ``E_diss_*``)."""
+    one, else from the telemetry's first and last rows (``E_kin``, ``E_stored``, ``E_diss_*``,
+    ``W_in_*``), by :func:`sdhs.loops.summary.energy_balance`'s convention."""
     e = summary.get("energy")
     if isinstance(e, dict) and e:
         return e, "summary"
@@ -79,17 +87,8 @@ def energy_budget(tel: dict, summary: dict) -> tuple[dict, str]:
     k0, k1 = float(tel["E_kin"][0]), float(tel["E_kin"][-1])
     s0, s1 = float(tel["E_stored"][0]), float(tel["E_stored"][-1])
     diss = {n: float(tel[E_DISS_PREFIX + n][-1] - tel[E_DISS_PREFIX + n][0]) for n in diss_elements(tel)}
-    e_in = k0 + s0
-    res = e_in - (k1 + s1 + sum(diss.values()))
-    return {
-        "initial_kinetic_J": k0,
-        "initial_stored_J": s0,
-        "final_kinetic_J": k1,
-        "final_stored_J": s1,
-        "dissipated_J": diss,
-        "residual_J": res,
-        "residual_rel": res / e_in if e_in > 0 else None,
-    }, "telemetry"
+    work = {n: float(tel[W_IN_PREFIX + n][-1] - tel[W_IN_PREFIX + n][0]) for n in drive_elements(tel)}
+    return energy_balance(k0, s0, k1, s1, diss, work), "telemetry"
 
 
 def loop_energy(tel: dict) -> float | None:

@@ -56,10 +56,11 @@ def mechanism_tables() -> str:
     for t in TYPES:
         rows = [f"**`{t.name}`** ({t.doc})" if t.doc else f"**`{t.name}`**", ""]
         if not t.dissipation and not t.columns:
-            rows.append("no columns of its own (`diss_*`, `mech_*` are 0)")
+            rows.append("no columns of its own (`diss_*`, `drive_*`, `mech_*` are 0)")
         else:
             rows += ["| column | unit | meaning |", "| --- | --- | --- |"]
             rows += [f"| `E_diss_{d}` | J | energy taken out so far by the {d.replace('_', ' ')} |" for d in t.dissipation]
+            rows += [f"| `W_in_{d}` | J | work put in so far by the {d.replace('_', ' ')} |" for d in t.drives]
             rows += [f"| `{c.name}` | {c.unit} | {_cell(c.doc)} |" for c in t.columns]
         out.append("\n".join(rows))
     return "\n\n".join(out)
@@ -73,7 +74,7 @@ def telemetry_tables() -> str:
         layout_table(ROW, _base_blocks()),
         "",
         "then the mechanism's energy accumulators and own values, named per type (unused slots are",
-        "named `diss_<i>` and `mech_<i>` and stay 0):",
+        "named `diss_<i>`, `drive_<j>` and `mech_<i>` and stay 0):",
         "",
         mechanism_tables(),
         "",
@@ -88,7 +89,7 @@ def column_descriptions(mechanism_type: str | None) -> dict[str, tuple[str, str,
     """Every telemetry column a run of that mechanism type can have (the HIL columns included):
     name -> (unit, frame, meaning), from the same layouts and registry as docs/telemetry.md."""
     from sdhs.dynamics.outputs import column_names
-    from sdhs.mechanism.slots import NDISS, NTEL
+    from sdhs.mechanism.slots import D_DRIVES, NDISS, NTEL
     from sdhs.mechanism.types import by_name
 
     out: dict[str, tuple[str, str, str]] = {}
@@ -100,10 +101,13 @@ def column_descriptions(mechanism_type: str | None) -> dict[str, tuple[str, str,
     except ValueError:
         t = None
     diss = t.dissipation if t is not None else ()
+    drives = t.drives if t is not None else ()
     cols = t.columns if t is not None else ()
-    names = column_names(diss, tuple(c.name for c in cols))[NBASE:]  # the names the runs write
+    names = column_names(diss, tuple(c.name for c in cols), drives)[NBASE:]  # the names the runs write
     docs = [("J", "", f"energy taken out so far by the {d.replace('_', ' ')}") for d in diss]
-    docs += [("J", "", "unused energy slot (0)")] * (NDISS - len(diss))
+    docs += [("J", "", "unused energy slot (0)")] * (D_DRIVES - len(diss))
+    docs += [("J", "", f"work put in so far by the {d.replace('_', ' ')}") for d in drives]
+    docs += [("J", "", "unused drive slot (0)")] * (NDISS - D_DRIVES - len(drives))
     docs += [(c.unit, "", c.doc) for c in cols]
     docs += [("", "", "unused mechanism slot (0)")] * (NTEL - len(cols))
     out.update(zip(names, docs, strict=True))

@@ -475,13 +475,16 @@
     const R = M.replay;
     if (on && R.t >= R.tEnd) { R.t = R.tStart; }
     R.playing = on;
-    R.lastWall = performance.now();
+    R.lastWall = R.clock();
     $("play").textContent = on ? "Pause" : "Play";
+    $("replay-hint").textContent = on
+      ? `playing at ${R.speed}× — Pause to stop, drag the cursor to jump`
+      : (R.t >= R.tEnd ? "at the end — Play starts again from the beginning" : "paused — Play, or drag the cursor to a time");
   }
 
   function replayTick() {
     const R = M.replay;
-    const now = performance.now();
+    const now = R.clock();
     if (R.playing) {
       R.t = Math.min(R.t + ((now - R.lastWall) / 1000) * R.speed, R.tEnd);
       if (R.t >= R.tEnd) setPlaying(false);
@@ -499,6 +502,8 @@
     meta.signals = {};
     for (const c of meta.columns) if (!c.startsWith(VIEW_PREFIX)) meta.signals[c] = "0";
     const R = (M.replay = { meta, cols, n, tStart: meta.t_start, tEnd: meta.t_end, t: meta.t_start, shown: -1, playing: false, speed: meta.speed, lastWall: performance.now(), visibleFaults: [], chartCols: [] });
+    R.clock = () => performance.now(); // the replay's wall clock (ms), replaceable
+    R.tick = replayTick;
     R.play = () => setPlaying(true);
     R.pause = () => setPlaying(false);
     R.seek = (t) => { R.t = Math.max(R.tStart, Math.min(R.tEnd, t)); renderReplay(false); };
@@ -510,7 +515,7 @@
     const sp = $("speed");
     const speeds = Array.from(new Set([0.1, 0.25, 0.5, 1, 2, 5, 10, 20, meta.speed])).sort((a, b) => a - b);
     sp.innerHTML = speeds.map((s) => `<option value="${s}"${s === meta.speed ? " selected" : ""}>${s}×</option>`).join("");
-    sp.addEventListener("change", () => { R.speed = parseFloat(sp.value); });
+    sp.addEventListener("change", () => { R.speed = parseFloat(sp.value); setPlaying(R.playing); });
     $("play").addEventListener("click", () => setPlaying(!R.playing));
     cur.addEventListener("input", () => { R.t = parseFloat(cur.value); renderReplay(false); });
     const s = meta.summary || {};
@@ -518,6 +523,7 @@
     onHello(meta);
     R.chartCols = Array.from(new Set(Object.values(charts).flatMap((ch) => ch.traces.map((t) => t.col))));
     renderReplay(true);
+    setPlaying(meta.autoplay !== false); // a replay plays when it opens (sdhs monitor --paused: it waits)
     setInterval(replayTick, 50);
   }
 
