@@ -82,7 +82,8 @@ def format_validation_error(e: ValidationError) -> str:
     also makes its intended field look missing)."""
     errors = e.errors()
     err = next((x for x in errors if x["type"] == "extra_forbidden"), errors[0])
-    parts = [str(x) for x in err["loc"] if not str(x).startswith("function-")]
+    # (tags in parentheses name the member of a tagged union, not a key)
+    parts = [str(x) for x in err["loc"] if not str(x).startswith(("function-", "("))]
     if len(parts) > 1 and parts[0] == "mechanism":  # drop the discriminated union's tag
         parts.pop(1)
     loc = ".".join(parts)
@@ -118,4 +119,9 @@ def load_scenario(ref: str, sets: list[str] | None = None) -> Scenario:
 
 def scenario_yaml(s: Scenario) -> str:
     """The resolved scenario as YAML (every default written out)."""
-    return yaml.safe_dump(s.model_dump(mode="json"), sort_keys=False, default_flow_style=None, width=100)
+    return yaml.dump(s.model_dump(mode="json"), Dumper=_DUMPER, sort_keys=False, default_flow_style=None, width=100)
+
+
+# libyaml's emitter when PyYAML has it (the same text, twenty times faster: a campaign builds a model
+# per run and each model keeps its scenario's YAML), else PyYAML's own
+_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)

@@ -1029,10 +1029,12 @@ def _terms_entry(sig):
     return probe_cone_terms.get_overload(sig)
 
 
-def _touch_quantity(built: Built, p_GB_G, R_GB) -> float:
+def _touch_quantity(built: Built, p_GB_G, R_GB, entry=None) -> float:
     """Largest signed penetration (m) of any probe/cone contact at this pose, at rest (< 0: apart).
 
     The latch pawls count as a contact: the tip centre's axial distance into their zone.
+    ``entry``: the kernel's entry point for these argument types (looked up here if None; the
+    touch search passes the one of its first call, so it types its arguments once per search).
     """
     mp = built.params.p
     R = [float(v) for v in np.asarray(R_GB, float).ravel()]
@@ -1046,7 +1048,7 @@ def _touch_quantity(built: Built, p_GB_G, R_GB) -> float:
                 r00, r10, r20, r01, r11, r21, r02, r12, r22]
     ws = np.zeros(NWS_MECH)
     args = (mp, built.md0.copy(), built.aux0.copy(), *pose, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, ws, np.zeros(NAUX))
-    _terms_with_diagnostics(args)(*args, 0, True)
+    (entry or _terms_with_diagnostics(args))(*args, 0, True)
     pawl = ws[WS_DIAG + G_XI] + mp[P_PW]
     return max(ws[WS_DIAG + G_PEN_TIP], ws[WS_DIAG + G_PEN_ROD], pawl)
 
@@ -1072,19 +1074,25 @@ def touch(built: Built, relative, R_GB: np.ndarray, lateral) -> np.ndarray:
 
     step = 0.25 * mp[P_RT]
     xi = mp[P_XIM] - mp[P_RT] - 0.05
-    if _touch_quantity(built, pose(xi), R_GB) > 0.0:
+    ws = np.zeros(NWS_MECH)
+    entry = _terms_with_diagnostics((mp, built.md0.copy(), built.aux0.copy(), *([0.0] * 18), ws, np.zeros(NAUX)))
+
+    def quantity(xi):
+        return _touch_quantity(built, pose(xi), R_GB, entry)
+
+    if quantity(xi) > 0.0:
         raise ValueError("initial.relative: the probe already touches the cone in front of its mouth")
     xi_end = mp[P_XIB] + mp[P_RT]
     while True:
         if xi > xi_end:
             raise ValueError("initial.relative: the probe never touches the cone along the approach")
-        if _touch_quantity(built, pose(xi + step), R_GB) > 0.0:
+        if quantity(xi + step) > 0.0:
             break
         xi += step
     lo, hi = xi, xi + step
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        if _touch_quantity(built, pose(mid), R_GB) > 0.0:
+        if quantity(mid) > 0.0:
             hi = mid
         else:
             lo = mid

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import scipy.linalg
@@ -136,6 +137,16 @@ class ServoParams:
         return state
 
 
+@lru_cache(maxsize=64)
+def _transition(wn: float, zeta: float, h: float) -> np.ndarray:
+    """exp(A h) of the error dynamics e'' = -w_n^2 e - 2 zeta w_n e' (read-only; the same few
+    servos are built once per run of a campaign, and expm costs more than the rest of a build)."""
+    A = np.array([[0.0, 1.0], [-wn * wn, -2.0 * zeta * wn]])
+    E = scipy.linalg.expm(A * h)
+    E.setflags(write=False)
+    return E
+
+
 def servo_params(
     bandwidth_hz: float,
     damping_ratio: float,
@@ -162,8 +173,7 @@ def servo_params(
     h = dt / substeps
     wn = natural_frequency(bandwidth_hz, damping_ratio)
     # error coordinates e = x - u (u constant over a sub-step): e'' = -w_n^2 e - 2 zeta w_n e'
-    A = np.array([[0.0, 1.0], [-wn * wn, -2.0 * damping_ratio * wn]])
-    E = scipy.linalg.expm(A * h)
+    E = _transition(wn, float(damping_ratio), h)
     nd = int(round(delay_ms * 1e-3 / h))
     nbuf = -(-nd // substeps) + 1  # ceil(nd / substeps) + 1
     servo_p = np.empty(NSP)

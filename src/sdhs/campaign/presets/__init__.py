@@ -1,0 +1,1 @@
+"""Campaign presets shipped with sdhs (`sdhs campaign list`)."""
