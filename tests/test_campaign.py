@@ -439,10 +439,11 @@ def test_an_external_cluster_gives_the_same_table_and_a_dead_worker_loses_nothin
     a, b = rows_of(grid_run[0]), rows_of(out)
     pd.testing.assert_frame_equal(a, b, check_exact=True)  # bit for bit, whatever the cluster
 
-    # 12 runs of 6 s, one per task; kill one worker once rows come in: its tasks run on the other
-    n = 100  # one run per task, about 30 ms each: the kill comes while most are still to run
+    # n runs of 12 s, one per task (about 30 ms each); kill one worker once rows come in, while
+    # most are still to run: its tasks run on the other
+    n = 100
     doc = grid_doc(set={"run.duration": 12.0, "run.require_capture": False}, batch=1,
-                   keys={OFFSET: {"linspace": [0.0, 0.22, n]}}, criteria={})
+                   keys={OFFSET: {"linspace": [0.0, 0.3, n]}}, criteria={})  # 0.3: past the mouth, a miss
     out2 = tmp_path / "killed"
     p = subprocess.Popen([str(BIN / "sdhs"), "campaign", str(spec_file(tmp_path, doc, "k.yaml")), "--out", str(out2),
                           "--scheduler", addr, "-q"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -456,7 +457,7 @@ def test_an_external_cluster_gives_the_same_table_and_a_dead_worker_loses_nothin
     assert workers[0].wait(timeout=30) != 0
     df = pd.read_parquet(out2 / "runs.parquet")
     assert list(df["run_id"]) == list(range(n)) and df["error"].isna().all()
-    assert "12 runs (12 new)" in stdout
+    assert f"{n} runs ({n} new)" in stdout
     captured = df["captured"].tolist()
     assert captured[0] and not captured[-1]
 

@@ -110,11 +110,20 @@ def test_engagement_is_continuous_in_energy_and_force():
     assert u1 == 0.0 and np.abs(w1).max() == 0.0  # the grip starts at zero
     assert da[probe_cone.X_LAM] == pytest.approx(1.0 / spec.latch.closing_time)
     assert da[probe_cone.X_S] == 0.0  # the buffer is at rest
-    # half closed, the head 1 mm on: the joint pulls it back and the closing books its work
+    # half closed, the head 1 mm on: the joint pulls it back and the closing books its work as
+    # work put in by the latch drive: the rate at which closing raises the joint's stored energy,
+    # dW_in/dt = (du/dlambda) lambda' > 0 (central difference of u over lambda)
     s.aux[probe_cone.X_LAM] = 0.5
     u2, w2, da = s.eval(0.0015, 0.0008, 0.3)
     assert w2[0] < 0.0 and u2 > 0.0
-    assert da[slots.NXM + probe_cone.D_LATCH] < 0.0
+    eps = 1e-6
+    s.aux[probe_cone.X_LAM] = 0.5 + eps
+    u_hi = s.eval(0.0015, 0.0008, 0.3)[0]
+    s.aux[probe_cone.X_LAM] = 0.5 - eps
+    u_lo = s.eval(0.0015, 0.0008, 0.3)[0]
+    power = (u_hi - u_lo) / (2 * eps) * da[probe_cone.X_LAM]
+    assert power > 0.0
+    assert da[slots.NXM + probe_cone.D_LATCH] == pytest.approx(power, rel=1e-6)
 
 
 def test_phases_capture_to_aligned_and_end_code():
