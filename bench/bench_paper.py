@@ -2,8 +2,8 @@
 versions of the same hybrid model and job.
 
 sdhs: `sdhs run paper` as a subprocess (12 s simulated, RK4 at 1 ms, the mechanism's update and a
-telemetry row at every step), timed 5 times, medians; its summary gives the start-up and the
-simulation proper (``wall_time_s``).
+telemetry row at every step), timed PAIRS (11) times, medians; its summary gives the start-up and
+the simulation proper (``wall_time_s``).
 
 The solve_ivp versions do the same job the way scipy is used for a hybrid model. scipy's RK45
 solver object is stepped adaptively with its dense output; for every grid time t_k = k dt inside
@@ -52,6 +52,17 @@ below it in all four quantities (measured: RK4 5.9e-7 m, 1.7e-8 m, 1.8e-8 rad, 0
 (atol 1e-9) up to 10x less accurate than RK4. Its wall time hardly depends on rtol (with the
 compiled kernels 0.19 s at 1e-6, 0.22 s at 1e-8): the work at the 12000 grid times dominates.
 
+Event location (``run.locate_events``, on by default). The runs above sample the mechanism's
+events on the 1 ms grid, as `sdhs run paper --set run.locate_events=false` does; with location
+on, sdhs finds each event inside its step and restarts the step there (sdhs.loops.ideal). The
+bench times both in PAIRS (11) interleaved pairs, the order swapped from one pair to the next,
+and gives the cost of location as the ratio of their median simulation wall times (on this
+shared 2-core VM one command's simulation time varies by up to 2x from one command to the next,
+and 5 pairs did not settle the ratio). It gives the accuracy of the located 1 ms run against the
+fine reference with located events as well ("closer": the grid run's error from the grid-event
+fine reference over the located run's from the located one). The solve_ivp versions do the
+grid-event job and are compared with the grid-event run.
+
 The --loop hil run is made once before the measured one, so that a cold compile cache (after an
 edit of the kernels) is not measured.
 """
@@ -70,10 +81,12 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 REPEATS = 5
+PAIRS = 11  #: located and grid `sdhs run paper` commands, interleaved (the location's cost)
 RTOL, ATOL = 1e-8, 1e-12  #: RK45's tolerances: the accuracy of sdhs's RK4 at 1 ms (module docstring)
 MS_EVENTS_RTOL = (1e-12, 3e-12, 1e-11, 1e-13)  #: DOP853 tolerances tried for the 1 ms-event solution
 FIG7 = ("p_AB_G_x", "p_AB_G_y", "phi_beta", "F_S_S_x")
 FINE = ["--set", "run.integrator=rk6", "--set", "run.step=0.00025"]
+GRID = ["--set", "run.locate_events=false"]  #: the events sampled on the step's grid (no location)
 
 
 def _sdhs_run(extra=(), columns=()):
@@ -284,34 +297,49 @@ def solve_ivp_version(model_class, m, repeats):
     }
 
 
+def _phase_events(s):
+    pt = s["mechanism"]["phase_times"]
+    return {k: round(float(pt[name]), 6) for k, name in (
+        ("contact", "contact"), ("capture", "captured"), ("latched", "cushioning_aligning"),
+        ("retraction_start", "retraction_start"), ("retraction_end", "retraction_end"), ("aligned", "aligned"),
+    )}  # fmt: skip
+
+
 def run() -> dict:
     from sdhs import build_model, load_scenario
 
     _sdhs_run()  # warm the compile cache
-    walls, sims, startups = [], [], []
-    for _ in range(REPEATS):
+    walls, sims, startups, sims_grid = [], [], [], []
+    for i in range(PAIRS):  # located and grid runs interleaved (ABBA), so that both see the same machine
+        if i % 2:
+            _, s_grid, tel_grid = _sdhs_run(GRID, FIG7)
+            sims_grid.append(s_grid["wall_time_s"])
         wall, s, tel = _sdhs_run(columns=FIG7)
         walls.append(wall)
         sims.append(s["wall_time_s"])
         startups.append(s["startup_s"])
+        if not i % 2:
+            _, s_grid, tel_grid = _sdhs_run(GRID, FIG7)
+            sims_grid.append(s_grid["wall_time_s"])
     sim = statistics.median(sims)
+    sim_grid = statistics.median(sims_grid)
     dur = s["duration_s"]
-    pt = s["mechanism"]["phase_times"]
     ours = _on_ms_grid(tel, s["step_s"])
-    ours_events = {k: round(float(pt[name]), 6) for k, name in (
-        ("contact", "contact"), ("capture", "captured"), ("latched", "cushioning_aligning"),
-        ("retraction_start", "retraction_start"), ("retraction_end", "retraction_end"), ("aligned", "aligned"),
-    )}  # fmt: skip
+    ours_events = _phase_events(s)
+    grid = _on_ms_grid(tel_grid, s_grid["step_s"])
+    grid_events = _phase_events(s_grid)
     _, s_fine, tel_fine = _sdhs_run(FINE, FIG7)
     fine = _on_ms_grid(tel_fine, s_fine["step_s"])
+    _, s_fine_grid, tel_fine_grid = _sdhs_run(FINE + GRID, FIG7)
+    fine_grid = _on_ms_grid(tel_fine_grid, s_fine_grid["step_s"])
 
     model = build_model(load_scenario("paper"))
     assert model.n_steps == s["steps"] and model.dt == s["step_s"]
     _load_kernels(model)
     ms_events = _ms_event_solutions(model)
 
-    def accuracy(fig7, events):
-        out = {"fine": _errors(fig7, fine), "1ms_events": None, "1ms_events_rtol": None}
+    def accuracy(fig7, events, fine_ref=fine_grid):
+        out = {"fine": _errors(fig7, fine_ref), "1ms_events": None, "1ms_events_rtol": None}
         sol = ms_events.get(events["contact"])
         if sol is not None:
             out["1ms_events"], out["1ms_events_rtol"] = _errors(fig7, sol["fig7"]), sol["rtol"]
@@ -321,23 +349,36 @@ def run() -> dict:
     for name, model_class in (("compiled", KernelModel), ("numpy", ReferenceModel)):
         v = solve_ivp_version(model_class, model, REPEATS)
         v["error"] = accuracy(v.pop("fig7"), v["events"])
-        v["over_ours"] = v["wall_s"] / sim
+        v["over_ours"] = v["wall_s"] / sim_grid
         ivp[name] = v
 
+    located = _errors(ours, fine)
+    error_grid = accuracy(grid, grid_events)
     _sdhs_run(["--loop", "hil"])  # warm its compile cache
     _, h, _ = _sdhs_run(["--loop", "hil"])
     return {
         "repeats": REPEATS,
+        "pairs": PAIRS,
         "duration_s": dur,
         "command_wall_s": statistics.median(walls),
         "startup_s": statistics.median(startups),
         "simulation_wall_s": sim,
+        "simulation_walls_s": sims,
         "realtime_factor": dur / sim,
         "us_per_step": 1e6 * sim / s["steps"],
+        "grid_simulation_wall_s": sim_grid,
+        "grid_simulation_walls_s": sims_grid,
+        "grid_realtime_factor": dur / sim_grid,
+        "location_cost": sim / sim_grid - 1.0,
+        "events_located": s["events"]["count"],
         "steps": s["steps"],
         "rhs_evals": 4 * s["steps"],
         "events": ours_events,
-        "error": accuracy(ours, ours_events),
+        "grid_events": grid_events,
+        "fine_events": _phase_events(s_fine),
+        "error_located": located,
+        "error": error_grid,
+        "closer": {c: error_grid["fine"][c] / located[c] for c in FIG7},
         "solve_ivp_rtol": RTOL,
         "solve_ivp_atol": ATOL,
         "solve_ivp": ivp,
@@ -360,11 +401,13 @@ def report(r: dict) -> str:
         return ", ".join(f"{k} {v:g}" for k, v in ev.items())
 
     lines = [
-        f"sdhs run paper ({r['duration_s']:g} s simulated), medians of {n}",
+        f"sdhs run paper ({r['duration_s']:g} s simulated), medians of {r['pairs']} (located and grid interleaved)",
         f"  whole command          {r['command_wall_s']:8.3f} s  (start-up {r['startup_s']:.3f} s, "
         "report and files the rest)",
         f"  simulation proper      {r['simulation_wall_s']:8.3f} s  = {r['realtime_factor']:.0f}x realtime, "
-        f"{r['us_per_step']:.2f} us/step",
+        f"{r['us_per_step']:.2f} us/step ({r['events_located']} events located)",
+        f"  without event location {r['grid_simulation_wall_s']:8.3f} s  = {r['grid_realtime_factor']:.0f}x realtime"
+        f" (run.locate_events=false): location costs {100 * r['location_cost']:+.1f} %",
         f"  --loop hil             {r['hil_realtime_factor']:.0f}x realtime, {r['hil_us_per_step']:.2f} us/step",
         "",
         f"the same hybrid job with scipy: RK45 solver object (rtol {r['solve_ivp_rtol']:g}, "
@@ -372,7 +415,7 @@ def report(r: dict) -> str:
         "the mechanism's update (with its evaluation) and the base telemetry row there, a restart where the update"
         f" changed md; wall time median of {n}",
         f"  {'':28s}{'wall s':>8s} {'/ sdhs':>7s} {'steps':>6s} {'rhs evals':>9s} {'restarts':>8s}",
-        f"  {'sdhs RK4 1 ms (simulation)':28s}{r['simulation_wall_s']:8.3f} {1.0:6.1f}x {r['steps']:6d} "
+        f"  {'sdhs RK4 1 ms, grid events':28s}{r['grid_simulation_wall_s']:8.3f} {1.0:6.1f}x {r['steps']:6d} "
         f"{r['rhs_evals']:9d} {'-':>8s}",
     ]
     for key in ("numpy", "compiled"):
@@ -387,7 +430,10 @@ def report(r: dict) -> str:
         " and from the 1 ms-event solution (DOP853) that sees the first touch when the run does",
         f"  {'':28s}{'from':16s}" + " ".join(f"{c:>9s}" for c in FIG7),
     ]
-    runs = [("sdhs RK4 1 ms", r["error"], r["events"])]
+    lines.append(f"  {'sdhs RK4 1 ms, located':28s}{'fine, located':16s}{err(r['error_located'])}")
+    lines.append(f"  {'  closer than on the grid':28s}{'':16s}" + " ".join(f"{r['closer'][c]:8.0f}x" for c in FIG7))
+    lines.append("  (below: the events sampled on the step's grid, run.locate_events=false, as the fine reference)")
+    runs = [("sdhs RK4 1 ms, grid events", r["error"], r["grid_events"])]
     runs += [(NAMES[k], r["solve_ivp"][k]["error"], r["solve_ivp"][k]["events"]) for k in ("numpy", "compiled")]
     for label, e, ev in runs:
         lines.append(f"  {label:28s}{'fine':16s}{err(e['fine'])}")
@@ -399,7 +445,9 @@ def report(r: dict) -> str:
         if sol["spread"] is not None:
             lines.append(f"  (the 1 ms-event solutions that see the first touch at {contact} s agree within"
                          f" {err(sol['spread']).strip()})")  # fmt: skip
-    lines += ["event times (s):", f"  {'sdhs RK4 1 ms':28s}{events(r['events'])}"]
+    lines += ["event times (s):", f"  {'sdhs RK4 1 ms, located':28s}{events(r['events'])}",
+              f"  {'sdhs RK6 0.25 ms, located':28s}{events(r['fine_events'])}",
+              f"  {'sdhs RK4 1 ms, grid events':28s}{events(r['grid_events'])}"]
     for key in ("numpy", "compiled"):
         lines.append(f"  {NAMES[key]:28s}{events(r['solve_ivp'][key]['events'])}")
     for sol in r["ms_event_solutions"].values():

@@ -383,7 +383,7 @@ def probe_cone(ref, pose, aux, md):
     else:
         lc = min(max(lam, 0.0), 1.0)
         f_lam, df = closure(lc)
-        lam_dot = 1.0 / ref.closing_time if lam < 1.0 else 0.0
+        lam_dot = 1.0 / ref.closing_time if md[PC.MD_T_CUSHION] < 0.0 else 0.0  # rises until the latch is recorded closed
         f_dot = df * lam_dot
         # joint (stiffness f k_j, damping f c_j) holding H at S + hc, in series with the buffer
         k_j, c_j = f_lam * ref.k_joint, f_lam * ref.c_joint

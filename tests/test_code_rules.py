@@ -39,6 +39,7 @@ def test_written_telemetry_columns_equal_the_layout_registry(tmp_path, loop):
     from sdhs.config.loader import load_scenario
     from sdhs.dynamics.outputs import column_names
     from sdhs.loops.hil import hil_columns
+    from sdhs.loops.ideal import EVENT_COLUMNS
     from sdhs.mechanism.types import by_name
     from sdhs.model import build_model
 
@@ -48,7 +49,7 @@ def test_written_telemetry_columns_equal_the_layout_registry(tmp_path, loop):
     spec = load_scenario("paper", ["run.duration=0.05", "run.require_capture=false"])
     t = by_name(spec.mechanism.type)
     if loop == "ideal":
-        want = column_names(t.dissipation, t.telemetry_names, t.drives)
+        want = column_names(t.dissipation, t.telemetry_names, t.drives) + EVENT_COLUMNS
     else:
         want = hil_columns(build_model(spec, hil=True))
     table = pq.read_table(out / "telemetry.parquet")

@@ -68,8 +68,10 @@ def separate_evaluations(m):
 
 @pytest.fixture(scope="module")
 def paper_to_alignment():
-    """The paper case from the approach through first contact, capture, latch and retraction start."""
-    m = build_model(load_scenario("paper", ["run.duration=3.0"]))
+    """The paper case from the approach through first contact, capture, latch and retraction start,
+    its events sampled on the grid (run.locate_events=false), as the plain loop below samples them
+    (the located events: tests/test_event_location.py, against closed forms)."""
+    m = build_model(load_scenario("paper", ["run.duration=3.0", "run.locate_events=false"]))
     return m, run_ideal(m), separate_evaluations(m)
 
 
@@ -89,13 +91,16 @@ def column_scales(m, rows):
 def test_compiled_loop_equals_separate_evaluations(paper_to_alignment):
     m, r, (rows, d) = paper_to_alignment
     assert r.extra["md"][PC.MD_LATCHED] == 1.0  # the run covers the contacts and the capture
-    assert r.data.shape == rows.shape
+    assert r.data.shape == (rows.shape[0], ideal.NCOL_IDEAL) and r.columns[outputs.NCOL :] == ideal.EVENT_COLUMNS
+    # location off: no event located, the event columns at their "none" values
+    assert (r.data[:, ideal.C_EVENTS] == 0.0).all() and (r.data[:, ideal.C_T_EVENT] == -1.0).all()
+    data = r.data[:, : outputs.NCOL]  # the base row, as the plain loop writes it
     ph = r.columns.index("phase")
-    assert np.array_equal(r.data[:, ph], rows[:, ph])  # the same phase at every step
+    assert np.array_equal(data[:, ph], rows[:, ph])  # the same phase at every step
     times = list(PC.MD_TIMES) + [PC.MD_PHASE, PC.MD_LATCHED, PC.MD_RETRACTING, PC.MD_RETDONE, PC.MD_END]
     assert np.array_equal(r.extra["md"][times], d.md[times])  # the events at the same steps
     scale = column_scales(m, rows)
-    err = np.abs(r.data - rows) / scale
+    err = np.abs(data - rows) / scale
     worst = int(err.max(axis=0).argmax())
     assert err.max() <= REL, f"{r.columns[worst]}: {err.max():.2e} of its scale"
     assert np.allclose(r.extra["x"], d.x, rtol=REL, atol=REL * np.abs(d.x).max())
@@ -125,7 +130,11 @@ def test_rows_do_not_depend_on_the_chunking(monkeypatch, sets):
     assert np.array_equal(chunked.data, whole.data)
     re = m.record_every
     last = whole.steps if whole.end_code != 0 else whole.steps // re * re  # a run's end is recorded
-    assert whole.data[-1, 0] == pytest.approx(last * m.dt)
+    if whole.end_code != 0:  # a located event ended it inside its last step: the row is at the event
+        t_end = whole.data[-1, 0]
+        assert (last - 1) * m.dt < t_end < last * m.dt and t_end == whole.data[-1, ideal.C_T_EVENT]
+    else:
+        assert whole.data[-1, 0] == pytest.approx(last * m.dt)
     assert np.all(np.diff(whole.data[:, 0]) > 0)  # no row left empty
 
 

@@ -40,11 +40,19 @@ def _layouts():
 MODEL_CODES = {"EXACT": state.EXACT.code, "PAPER": state.PAPER.code}
 
 
+#: offsets moved on purpose since 0ff94c5, each with its reason (every other pin stays 0ff94c5's)
+MOVED = {
+    # the drives' work in is booked in the last NDRIVE accumulators (slots.D_DRIVES on), apart from
+    # the dissipative elements' (telemetry W_in_<drive>; the row's column offsets are unchanged)
+    "sdhs.mechanism.probe_cone": {"D_LATCH": 10, "D_DRIVE": 11},
+}
+
+
 @pytest.mark.parametrize("module", sorted(PINS))
 def test_offsets_equal_those_of_0ff94c5(module):
     mod = importlib.import_module(module)
     got = {k: MODEL_CODES[k] if k in MODEL_CODES else getattr(mod, k, None) for k in PINS[module]}
-    assert got == PINS[module]
+    assert got == {**PINS[module], **MOVED.get(module, {})}
 
 
 def test_every_layout_is_consistent():

@@ -110,11 +110,18 @@ def test_engagement_is_continuous_in_energy_and_force():
     assert u1 == 0.0 and np.abs(w1).max() == 0.0  # the grip starts at zero
     assert da[probe_cone.X_LAM] == pytest.approx(1.0 / spec.latch.closing_time)
     assert da[probe_cone.X_S] == 0.0  # the buffer is at rest
-    # half closed, the head 1 mm on: the joint pulls it back and the closing books its work
+    # half closed, the head 1 mm on: the joint pulls it back and the closing books its work in,
+    # the rate at which closing the jaws raises the joint's stored energy: dU/dlam * lam_dot
     s.aux[probe_cone.X_LAM] = 0.5
     u2, w2, da = s.eval(0.0015, 0.0008, 0.3)
     assert w2[0] < 0.0 and u2 > 0.0
-    assert da[slots.NXM + probe_cone.D_LATCH] < 0.0
+    h = 1e-6
+    s.aux[probe_cone.X_LAM] = 0.5 + h
+    u_hi = s.eval(0.0015, 0.0008, 0.3)[0]
+    s.aux[probe_cone.X_LAM] = 0.5 - h
+    u_lo = s.eval(0.0015, 0.0008, 0.3)[0]
+    du_dt = (u_hi - u_lo) / (2.0 * h) * da[probe_cone.X_LAM]
+    assert du_dt > 0.0 and da[slots.NXM + probe_cone.D_LATCH] == pytest.approx(du_dt, rel=1e-6)
 
 
 def test_phases_capture_to_aligned_and_end_code():

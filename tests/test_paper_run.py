@@ -46,7 +46,7 @@ def test_paper_run_captures_and_matches_fig7_ranges(paper_dir):
 
 
 def test_paper_energy_budget_closes_and_momentum_is_conserved():
-    """Integration accuracy: 1.2e-5 of the 5.9 J at 1 ms (stiff contact onsets), 3e-8 at 0.25 ms."""
+    """Integration accuracy, the events located: 2.5e-7 of the 5.9 J at 1 ms, 3e-9 at 0.25 ms."""
     r = run_ideal(build_model(load_scenario("paper", ["run.step=0.00025", "run.record_every=4"])))
     e = r.col("E_total")
     assert abs(e[-1] - e[0]) / e[0] <= 1e-6

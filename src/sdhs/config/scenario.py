@@ -43,6 +43,11 @@ class RunSpec(Strict):
     seed: int = 0
     require_capture: bool = Field(False, description="the run fails (exit 1) unless the mechanism captures")
     loop: Literal["ideal", "hil"] = Field("ideal", description="ideal: full-digital; hil: through platform and sensor models")
+    locate_events: bool = Field(
+        True,
+        description="the ideal loop finds the mechanism's events (contact onsets and releases, latch, stroke limits, "
+        "retraction) inside the step and restarts the step there; the HIL loops sample at their tick",
+    )
 
     @field_validator("step")
     @classmethod

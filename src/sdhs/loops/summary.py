@@ -89,6 +89,39 @@ def energy_balance(e0_kin: float, e0_st: float, e1_kin: float, e1_st: float, dis
     }
 
 
+LOG_IN_SUMMARY = 200  #: located events listed in summary.json (the rest are counted)
+
+
+def events_summary(kind, m, extra: dict) -> dict:
+    """The summary's ``events``: whether the loop located the mechanism's events inside the step,
+    how many it located, at how many located brackets it restarted a step (``restarts``: events
+    at the same instant share one; a bracket whose far end does not show the sign change yet is
+    followed by another), per event function (count, first and last time, s) and the
+    first LOG_IN_SUMMARY of them in order (``log``: [time s, name])."""
+    from sdhs.model.model import EV_COUNT, EV_SUBSTEPS, NLOG
+
+    ev, log = extra.get("ev"), extra.get("ev_log")
+    located = bool(m.locate_events) and kind.events is not None and ev is not None
+    out: dict = {"located": located, "count": 0, "restarts": 0, "by_name": {}, "log": []}
+    if not located:
+        return out
+    n = int(ev[EV_COUNT])
+    kept = min(n, NLOG)
+    by_name: dict = {}
+    for t, slot in log[:kept]:
+        name = kind.event_names[int(slot)] if int(slot) < len(kind.event_names) else f"event_{int(slot)}"
+        e = by_name.setdefault(name, {"count": 0, "first_s": float(t), "last_s": float(t)})
+        e["count"] += 1
+        e["last_s"] = float(t)
+    out["count"] = n
+    out["restarts"] = int(ev[EV_SUBSTEPS])
+    out["by_name"] = by_name
+    out["log"] = [[float(t), kind.event_names[int(slot)] if int(slot) < len(kind.event_names) else f"event_{int(slot)}"]
+                  for t, slot in log[: min(kept, LOG_IN_SUMMARY)]]
+    out["log_complete"] = n <= LOG_IN_SUMMARY
+    return out
+
+
 def _vec(a) -> list[float]:
     return [float(v) for v in a]
 
@@ -148,6 +181,7 @@ def summarize(r: RunResult, startup_s: float | None = None) -> dict:
     if not started:  # the DCU never started: no balance to draw up (null, printed n/a)
         out["energy"].update(residual_J=None, residual_rel=None, from_s=None)
     out["mechanism"] = docking_summary(kind, r.extra["md"], r.columns, r.data, r.end_code)
+    out["events"] = events_summary(kind, m, r.extra)
     if startup_s is not None:
         out["startup_s"] = startup_s
     return out

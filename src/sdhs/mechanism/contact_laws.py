@@ -178,6 +178,15 @@ def normal_force(mp, o, delta, delta_dot, v0):
     """
     if delta <= 0.0:
         return 0.0, 0.0, 0.0
+    f_el, u, f = law_terms(mp, o, delta, delta_dot, v0)
+    fn = f if f > 0.0 else 0.0
+    return fn, u, (fn - f_el) * delta_dot
+
+
+@njit(cache=True, inline="always")
+def law_terms(mp, o, delta, delta_dot, v0):
+    """(elastic force, stored energy U, unclipped force F) of the law at delta > 0: the normal
+    force is max(0, F), so F's sign change is a kink of the force law (a contact event)."""
     k = mp[o + CL_K]
     if mp[o + CL_LAW] == LAW_KELVIN_VOIGT:
         f_el = k * delta
@@ -193,8 +202,22 @@ def normal_force(mp, o, delta, delta_dot, v0):
         if vref < mp[o + CL_VFLOOR]:
             vref = mp[o + CL_VFLOOR]
         f = f_el * (1.0 + mp[o + CL_A] / vref * delta_dot)
-    fn = f if f > 0.0 else 0.0
-    return fn, u, (fn - f_el) * delta_dot
+    return f_el, u, f
+
+
+@njit(cache=True, inline="always")
+def release_function(mp, o, delta, delta_dot, v0):
+    """The contact's release event function: its unclipped force F (N) while delta > 0; apart,
+    -1.0 while the contact is still recorded (v0 > 0: the overlap has just ended, the type's
+    update has not yet seen it) and 1.0 otherwise. Its sign change is where the normal force
+    lets go: F passing through 0 while the bodies still overlap (where the clip max(0, F) takes
+    over, the non-adhesive release; or F rising through 0 again), or the overlap ending with
+    F > 0. The onset (F > 0 at once, from 1.0) and the end of an overlap whose force has already
+    let go (F <= 0, to -1.0) are not sign changes of it: they are those of delta itself; nor is
+    a near miss (apart, 1.0 throughout)."""
+    if delta <= 0.0:
+        return -1.0 if v0 > 0.0 else 1.0
+    return law_terms(mp, o, delta, delta_dot, v0)[2]
 
 
 @njit(cache=True, inline="always")

@@ -31,6 +31,16 @@ def telemetry(mech, md, aux, ws, out):
     of_params(type(mech)).telemetry(mech.p, md, aux, ws, out)
 
 
+def events(mech, md, aux, ws, t, g):
+    """The mechanism's event functions at time t into g (NEV,), from the diagnostics of an
+    evaluation with diagnostics (all 1.0 for a type without events)."""
+    kernel = of_params(type(mech)).events
+    if kernel is None:
+        g[:] = 1.0
+    else:
+        kernel(mech.p, md, aux, ws, t, g)
+
+
 def kernels_of(mech):
     """The registry record (sdhs.mechanism.types) of a mechanism parameter tuple's numba type
     (for overloads that compile a type's kernels into their implementation)."""
@@ -70,5 +80,22 @@ def _telemetry(mech, md, aux, ws, out):
 
     def impl(mech, md, aux, ws, out):
         kernel(mech.p, md, aux, ws, out)
+
+    return impl
+
+
+@overload(events, jit_options={"fastmath": False, "_nrt": False})
+def _events(mech, md, aux, ws, t, g):
+    kernel = _kind(mech).events
+    if kernel is None:
+
+        def none(mech, md, aux, ws, t, g):
+            for i in range(g.shape[0]):
+                g[i] = 1.0
+
+        return none
+
+    def impl(mech, md, aux, ws, t, g):
+        kernel(mech.p, md, aux, ws, t, g)
 
     return impl

@@ -2,7 +2,7 @@
 
 A mechanism is an internal element between the active body A and the passive body B: its
 massless parts exert an equal and opposite wrench on the two bodies, and it sees only the
-relative motion, expressed in the static frame G (fixed to A). A type provides three compiled
+relative motion, expressed in the static frame G (fixed to A). A type provides three (or four) compiled
 kernels with one signature each (its only entry points), all taking the relative pose of B as
 tuples, ``pose = (p_GB_G (3), R_GB (9, row-major), v_GB_G (3), w_GB_G (3))``:
 
@@ -15,6 +15,12 @@ tuples, ``pose = (p_GB_G (3), R_GB (9, row-major), v_GB_G (3), w_GB_G (3))``:
   returns 0 or an end code (:mod:`sdhs.mechanism.slots`).
 * ``telemetry(p, md, aux, ws, out)``: the type's NTEL telemetry values (unused ones 0), from
   the diagnostics of an evaluation with diagnostics.
+* ``events(p, md, aux, ws, t, g)`` (optional): the type's event functions into g (NEV,), from
+  the diagnostics of an evaluation with diagnostics at time t: one quantity per kink of the
+  force law or discrete change of ``update`` (a contact's penetration, its unclipped force, the
+  latch condition's margin, a stroke minus its limit, the time minus a scheduled start), whose
+  sign change (``> 0`` against ``<= 0``) the ideal loop locates inside the step
+  (:mod:`sdhs.loops.ideal`); unused slots 1.0. A type without one has no events to locate.
 
 ``p`` is the type's parameter array (its own layout), ``md`` (ND,) the discrete state, ``aux``
 (NAUX,) the continuous states (:mod:`sdhs.mechanism.slots`). In a loop's compiled code the type
@@ -67,7 +73,9 @@ class MechanismType:
     those in which the mechanism holds the bodies together; ``failure_phases``: those a failed
     docking ends in; ``event_slots``: event name -> md
     slot of its time (s, -1 before it happens); ``end_reasons``: end code -> text, and
-    ``failures``, the codes that fail a run; ``touch``: ``(built, spec, relative, R_GB) ->
+    ``failures``, the codes that fail a run; ``events``, ``event_names``: its event
+    functions' kernel (module docstring) and their names (slot i of g is ``event_names[i]``);
+    ``touch``: ``(built, spec, relative, R_GB) ->
     p_GB_G`` of the first-touch pose for the paper's relative initial conditions, None if the type
     has no contact to touch (docs/mechanism.md); ``extrema``: columns whose run minimum and
     maximum go into the summary (``max_<column>_<unit>``).
@@ -81,6 +89,8 @@ class MechanismType:
     wrench: Callable
     update: Callable
     telemetry: Callable
+    events: Callable | None = None
+    event_names: tuple[str, ...] = ()
     dissipation: tuple[str, ...] = ()
     drives: tuple[str, ...] = ()
     columns: tuple[Column, ...] = ()

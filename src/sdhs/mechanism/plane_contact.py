@@ -7,7 +7,9 @@ law of :mod:`sdhs.mechanism.contact_laws` and its friction.
 
 Arrays: parameters :data:`PARAMS`, discrete state :data:`DISCRETE`; aux dissipation slots
 NXM+0 normal (damping and the clipped spring return), NXM+1 friction; diagnostics in ws
-``[penetration, its rate, F_n, |F_t|]``. Telemetry: :data:`COLUMNS`.
+``[penetration, its rate, F_n, |F_t|]``. Telemetry: :data:`COLUMNS`. Event functions
+(:data:`EVENT_NAMES`): the penetration (onset and end of the overlap) and the unclipped normal
+force while overlapping (the non-adhesive release, where the clip max(0, F) takes over).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from sdhs.mechanism import contact_laws
 from sdhs.mechanism.geometry import frame_maps, unit_vector
 from sdhs.mechanism.interface import Built, Column, MechanismType
 from sdhs.mechanism.relative_pose import pose_of_q_in_c_tuples, wrench_on_b_tuple
-from sdhs.mechanism.slots import NAUX, ND, NTEL, NXM, WS_DIAG, WS_P, WS_R, WS_RES, WS_V, WS_W, WS_WQ
+from sdhs.mechanism.slots import NAUX, ND, NEV, NTEL, NXM, WS_DIAG, WS_P, WS_R, WS_RES, WS_V, WS_W, WS_WQ
 
 CODE = 2
 
@@ -61,6 +63,7 @@ MD_VSEP = DISCRETE.at("last_separation_speed")
 MD_E = DISCRETE.at("last_restitution")
 
 DISS_NAMES = ("contact_normal", "contact_friction")
+EVENT_NAMES = ("contact", "contact_release")
 COLUMNS = (
     Column("penetration", "m", "penetration of the sphere into the plane (<= 0: apart)"),
     Column("penetration_rate", "m/s", "its rate (> 0 approaching)"),
@@ -136,6 +139,17 @@ def update(mp, md, aux, ws, t):
         md[MD_VSEP] = -ddot
         md[MD_E] = -ddot / md[MD_VON]
     return 0
+
+
+@njit(cache=True, fastmath=False)
+def events(mp, md, aux, ws, t, g):
+    """The event functions (:data:`EVENT_NAMES`) from the diagnostics of :func:`wrench`: the
+    penetration, and the unclipped normal force while the sphere overlaps the plane."""
+    for i in range(NEV):
+        g[i] = 1.0
+    delta = ws[WS_DIAG]
+    g[0] = delta
+    g[1] = contact_laws.release_function(mp, P_LAW, delta, ws[WS_DIAG + 1], md[MD_V0])
 
 
 @njit(cache=True, fastmath=False)
@@ -222,6 +236,8 @@ TYPE = MechanismType(
     wrench=wrench,
     update=update,
     telemetry=telemetry,
+    events=events,
+    event_names=EVENT_NAMES,
     dissipation=DISS_NAMES,
     columns=COLUMNS,
     touch=touch,

@@ -83,6 +83,7 @@ from sdhs.mechanism.slots import (
     NAUX,
     ND,
     NDIAG,
+    NEV,
     NTEL,
     NWS as NWS_MECH,
     NXM,
@@ -642,7 +643,9 @@ def probe_cone_terms(mp, md, aux, px, py, pz, R0, R1, R2, R3, R4, R5, R6, R7, R8
         # + 6 lam^5, whose first and second derivatives vanish at both ends (no kink for the integrator)
         lc = min(max(aux[X_LAM], 0.0), 1.0)
         lam = closure(lc)
-        lam_dot = 1.0 / mp[P_LTAU] if aux[X_LAM] < 1.0 else 0.0
+        # lam rises until update records the latch closed (lam >= 1; f and its derivatives are
+        # clamped at 1 beyond): its rate changes with md alone, at the event the ideal loop locates
+        lam_dot = 1.0 / mp[P_LTAU] if md[MD_T_CUSHION] < 0.0 else 0.0
         flam_dot = 30.0 * lc * lc * (1.0 - lc) * (1.0 - lc) * lam_dot  # d f / dt
         # ---- spherical joint in series with the buffer (massless head). The jaws hold the head
         # where they caught it: anchor S + hc (hc = H - S at capture, within the latch tolerance).
@@ -866,6 +869,65 @@ def update(mp, md, aux, ws, t):
             if mp[P_ENDA] > 0.0:
                 return END_ALIGNED
     return END_NONE
+
+
+#: The event functions (:func:`events`), slot by slot.
+EVENT_NAMES = (
+    "tip_flange", "tip_cone", "tip_bore", "tip_bottom", "rod_rim",
+    "tip_flange_release", "tip_cone_release", "tip_bore_release", "tip_bottom_release", "rod_rim_release",
+    "pawl_entry", "pawl_exit", "latch", "latch_closed", "stroke_max", "stroke_min",
+    "retraction_start", "retraction_end",
+)
+EV_PAWL = 2 * (NSEG + 1)
+EV_LATCH = EV_PAWL + 2
+EV_CLOSED = EV_LATCH + 1
+EV_STROKE = EV_CLOSED + 1
+EV_RETRACT = EV_STROKE + 2
+assert len(EVENT_NAMES) == EV_RETRACT + 2 <= NEV
+
+
+@njit(cache=True, _nrt=False, fastmath=False)
+def events(mp, md, aux, ws, t, g):
+    """The event functions (:data:`EVENT_NAMES`) from the diagnostics of :func:`wrench` at time t.
+
+    Each contact's penetration (its onset and end; -1 while the tip is outside a segment's region
+    or latched) and its unclipped force (the non-adhesive release); the tip centre's axial
+    coordinate against the pawl zone's ends; the capture condition's margin (the smallest of
+    xi, the radial tolerance minus rho, the latch speed minus the head speed and minus the tip's
+    penetration: capture when it turns positive); the latch closure lam - 1 (the latch closed,
+    where lam stops rising); the stroke beyond its limits; the retraction's start time and its
+    travel against the final one. Slots that do not apply in the current phase are 1.0.
+    """
+    for i in range(NEV):
+        g[i] = 1.0
+    phase = int(md[MD_PHASE])
+    if phase >= PHASE_BOUNCED_OFF:
+        return
+    for k in range(NSEG + 1):
+        dlt = ws[WS_DIAG + G_SEG_D + k] if k < NSEG else ws[WS_DIAG + G_ROD_D]
+        ddt = ws[WS_DIAG + G_SEG_DD + k] if k < NSEG else ws[WS_DIAG + G_ROD_DD]
+        g[k] = dlt
+        g[NSEG + 1 + k] = contact_laws.release_function(mp, P_LAW, dlt, ddt, md[MD_V0 + k])
+    if md[MD_LATCHED] == 0.0:
+        xi = ws[WS_DIAG + G_XI]
+        if mp[P_PW] > 0.0:
+            g[EV_PAWL] = xi + mp[P_PW]
+            g[EV_PAWL + 1] = -xi
+        g[EV_LATCH] = min(
+            min(xi, mp[P_LTOL] - ws[WS_DIAG + G_RHO]),
+            min(mp[P_LVMAX] - ws[WS_DIAG + G_VH], -ws[WS_DIAG + G_PEN_TIP]),
+        )
+        return
+    if phase == PHASE_CAPTURED:
+        g[EV_CLOSED] = aux[X_LAM] - 1.0
+    s_b = aux[X_S]
+    g[EV_STROKE] = s_b - mp[P_SMAX]
+    g[EV_STROKE + 1] = mp[P_SMIN] - s_b
+    if mp[P_RET] > 0.0 and md[MD_RETDONE] == 0.0 and md[MD_T_CUSHION] >= 0.0:
+        if md[MD_RETRACTING] == 0.0:
+            g[EV_RETRACT] = t - (md[MD_T_CUSHION] + mp[P_RDEL])
+        else:
+            g[EV_RETRACT + 1] = aux[X_R] - mp[P_RFIN]
 
 
 @njit(cache=True, _nrt=False, fastmath=False)
@@ -1100,6 +1162,8 @@ TYPE = MechanismType(
     wrench=wrench,
     update=update,
     telemetry=telemetry,
+    events=events,
+    event_names=EVENT_NAMES,
     dissipation=DISS_NAMES,
     drives=DRIVE_NAMES,
     columns=COLUMNS,

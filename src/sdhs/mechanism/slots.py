@@ -12,7 +12,10 @@ telemetry row and datagrams keep one layout; a type uses the first slots of each
 * ``md`` (:data:`ND`): the discrete state (flags, phase, event times), changed only by the
   type's ``update`` between steps;
 * the telemetry values (:data:`NTEL`) a type adds to every row;
-* ``ws`` (:data:`NWS`): scratch, regions in :data:`SCRATCH`.
+* ``ws`` (:data:`NWS`): scratch, regions in :data:`SCRATCH`;
+* the event functions (:data:`NEV`) a type's ``events`` kernel writes: quantities whose sign
+  change (``> 0`` against ``<= 0``) is a kink of the force law or a discrete change of ``md``
+  (unused slots 1.0).
 
 Compiled kernels bake these numbers in; the kernel cache is kept per digest of the kernel sources
 (sdhs._kernel_cache), so a change here compiles them again.
@@ -30,6 +33,7 @@ NAUX = NXM + NDISS
 ND = 32  #: discrete state slots
 NTEL = 20  #: mechanism telemetry columns
 NWS = 128  #: scratch length
+NEV = 24  #: event function slots
 
 AUX = Layout("mechanism.aux", [
     Block("states", NXM, "-", "", "the type's own continuous states (its module names them)"),

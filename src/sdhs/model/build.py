@@ -237,6 +237,7 @@ def build_model(spec: Scenario, hil: bool | None = None) -> Model:
         dt=float(dt),
         n_steps=n_steps,
         record_every=int(run.record_every),
+        locate_events=int(run.locate_events),
         body=_frozen(bp),
         mech=built.params,
         hil=_frozen(hp),

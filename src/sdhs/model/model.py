@@ -26,7 +26,7 @@ from sdhs.dynamics.state import NBODY, NX, ExactModel, PaperModel
 from sdhs.dynamics.two_body import NWM, NWS_DYN
 from sdhs.layout import Block, Layout, quat, scalar
 from sdhs.math.prng import rng_state
-from sdhs.mechanism.slots import NAUX, ND, NWS
+from sdhs.mechanism.slots import NAUX, ND, NEV, NWS
 from sdhs.platform.kinematics import NWS as NWS_PLATFORM
 from sdhs.platform.limits import LS_CMD, LS_V, LS_Y, NLS, NREP
 from sdhs.platform.servo import SP_NBUF, SS_BUF, SS_STEP, SS_V, SS_X
@@ -117,6 +117,38 @@ RWS_REL = RIG_SCRATCH.at("rel")
 NRWS = RIG_SCRATCH.size
 NOUT = 16  #: the outputs' small scratch (Data.out)
 
+# ---- the ideal loop's event location (Data.ev, Data.ev_log) ----------------------------------
+EVENT_SCRATCH = Layout("model.events", [
+    Block("x0", NX, "-", "", "the state at the start of the (sub)step"),
+    Block("k0", NX, "-", "", "its derivative (the first RK stage)"),
+    Block("xl", NX, "-", "", "the state at the lower end of the event's bracket"),
+    Block("kl", NX, "-", "", "its derivative"),
+    Block("g0", NEV, "-", "", "the event functions at the start of the (sub)step"),
+    Block("g1", NEV, "-", "", "at its end"),
+    Block("glo", NEV, "-", "", "at the lower end of the bracket"),
+    Block("ghi", NEV, "-", "", "at its upper end"),
+    Block("gt", NEV, "-", "", "at the trial time"),
+    scalar("count", "-", "events located so far"),
+    scalar("since_row", "-", "events located since the last telemetry row"),
+    scalar("t_last", "s", "time of the last located event (-1 before one)"),
+    scalar("substeps", "-", "restarts at located events so far"),
+])
+EV_X0 = EVENT_SCRATCH.at("x0")
+EV_K0 = EVENT_SCRATCH.at("k0")
+EV_XL = EVENT_SCRATCH.at("xl")
+EV_KL = EVENT_SCRATCH.at("kl")
+EV_G0 = EVENT_SCRATCH.at("g0")
+EV_G1 = EVENT_SCRATCH.at("g1")
+EV_GLO = EVENT_SCRATCH.at("glo")
+EV_GHI = EVENT_SCRATCH.at("ghi")
+EV_GT = EVENT_SCRATCH.at("gt")
+EV_COUNT = EVENT_SCRATCH.at("count")
+EV_SINCE_ROW = EVENT_SCRATCH.at("since_row")
+EV_T_LAST = EVENT_SCRATCH.at("t_last")
+EV_SUBSTEPS = EVENT_SCRATCH.at("substeps")
+NEVS = EVENT_SCRATCH.size
+NLOG = 4096  #: located events kept in Data.ev_log (time, event slot); more are counted only
+
 
 class Model(NamedTuple):
     """Every constant of a scenario (read-only arrays; numba compiles against this type).
@@ -125,7 +157,8 @@ class Model(NamedTuple):
     class selects the model's equations at compile time, its ``code`` 0 / 1), ``integrator``
     (RK4 / RK6), ``mech_code`` (the mechanism type's registry code), ``dt`` (s, the step of every
     loop: the ideal loop's step, the HIL tick, the servo's and the limiter's), ``n_steps``,
-    ``record_every``. Constants: ``body`` (BODY), ``mech`` (the mechanism type's parameter
+    ``record_every``, ``locate_events`` (1: the ideal loop locates the mechanism's events inside
+    the step, ``run.locate_events``). Constants: ``body`` (BODY), ``mech`` (the mechanism type's parameter
     NamedTuple, whose class selects its kernels), ``hil`` (:data:`HIL`), the approach plan
     ``plan_q``, ``plan_twist`` (n, 6) (the plate's location q and twist per tick from home to the
     first touch, extended at the approach velocity; (0, 6) without HIL), the platform's ``geo``,
@@ -141,6 +174,7 @@ class Model(NamedTuple):
     dt: float
     n_steps: int
     record_every: int
+    locate_events: int
     body: np.ndarray
     mech: Any
     hil: np.ndarray
@@ -177,7 +211,8 @@ class Data(NamedTuple):
     actual plate pose ``rig_p`` (3,), ``rig_R`` (3, 3), scratch ``rws`` (:data:`RIG_SCRATCH`)
     and the leg Jacobian ``rig_J`` (6, 6) and its solver's ``rig_M`` (6, 7) at the actual pose;
     the SCU's leg Jacobian at the commanded pose ``scu_J`` (6, 6); the servo's ``servo_state``, the sensor's ``sensor_state`` and its generator ``rng``
-    (uint64[4], sdhs.math.prng).
+    (uint64[4], sdhs.math.prng). The ideal loop's event location: ``ev`` (:data:`EVENT_SCRATCH`)
+    and the log of located events ``ev_log`` (NLOG, 2): (time (s), event slot) each.
     """
 
     x: np.ndarray
@@ -214,6 +249,8 @@ class Data(NamedTuple):
     servo_state: np.ndarray
     sensor_state: np.ndarray
     rng: np.ndarray
+    ev: np.ndarray
+    ev_log: np.ndarray
 
 
 def plate_to_relative_into(body_p_BP_B, R_GP, p_GP_G, out) -> None:
@@ -266,4 +303,11 @@ def make_data(m: Model) -> Data:
         lim_state=lim_state, pws=np.zeros(NWS_PLATFORM), pm=np.zeros((2, 3, 3)), rep=np.zeros(NREP),
         rig=rig, rig_p=rig_p, rig_R=rig_R, rws=rws, rig_J=np.zeros((6, 6)), rig_M=np.zeros((6, 7)), scu_J=np.zeros((6, 6)),
         servo_state=servo_state, sensor_state=sensor_state, rng=rng_state(m.sensor_seed),
+        ev=_event_scratch(), ev_log=np.zeros((NLOG, 2)),
     )
+
+
+def _event_scratch() -> np.ndarray:
+    ev = np.zeros(NEVS)
+    ev[EV_T_LAST] = -1.0
+    return ev
