@@ -351,6 +351,13 @@ def test_docking_fmu_reproduces_sdhs_run(fmus, tmp_path):
     outputs = [v.name for v in md.modelVariables if v.causality == "output" and v.name not in ("captured", "end_code")]
     assert outputs == named
     assert {"W_in_latch_closing", "W_in_retraction_drive", "E_diss_buffer_dampers"} <= set(outputs)
+    # `events`: located since the previous row, the FMU's rows every `sub` steps: the run's
+    # counts summed over each communication step (the first row: the initial state's)
+    every = np.column_stack([folder.tel[c] for c in columns])
+    ev = every[:, columns.index("events")]
+    windows = np.concatenate([[ev[0]], np.add.reduceat(ev[1:], np.arange(0, ev.size - 1, sub))])
+    assert windows.sum() == ev.sum() >= 10  # the paper run's touch, bounces and latch were located
+    rows[:, columns.index("events")] = windows
     for v in md.modelVariables:
         if v.causality != "output" or v.name in ("captured", "end_code"):
             continue

@@ -51,10 +51,11 @@ from sdhs.fmi.variables import (
     docking_parameters,
     unit_definitions,
 )
-from sdhs.loops.ideal import simulate
+from sdhs.loops.ideal import C_EVENTS, C_T_EVENT, NCOL_IDEAL, simulate
 from sdhs.loops.result import END_OK
 from sdhs.mechanism import types as mechanism_types
 from sdhs.model import Data, ModelError, build_model, make_data
+from sdhs.model.model import EV_SINCE_ROW, EV_T_LAST
 from sdhs.units.dcu import dcu_step
 from sdhs.units.entry import entry_point
 
@@ -102,6 +103,7 @@ class SdhsSlave(Fmi2Slave):
     sub-stepping, the FMU state and the modelDescription's units."""
 
     KIND = ""
+    NROW = NCOL  #: the outputs' row: the telemetry row of the loop the FMU runs
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -113,7 +115,7 @@ class SdhsSlave(Fmi2Slave):
         self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=spec.run.duration, step_size=spec.run.step)
         self.model = None
         self.data: Data | None = None
-        self.row = np.zeros(NCOL)
+        self.row = np.zeros(self.NROW)
         self.k = 0  #: kernel steps taken since the start
         self.kt = 0  #: the FMU's time in steps since the start (k, or more once a docking has ended)
         self.t0 = 0.0
@@ -388,6 +390,7 @@ class DockingSlave(SdhsSlave):
     aligned with ``end_on_aligned``) the outputs hold and ``end_code`` says why."""
 
     KIND = DOCKING
+    NROW = NCOL_IDEAL  # the ideal loop's row: its located-event columns after the DCU's
 
     def _parameters(self) -> list[Variable]:
         return docking_parameters(self.spec)
@@ -409,7 +412,7 @@ class DockingSlave(SdhsSlave):
 
     def _start(self) -> None:
         m, d = self.model, self.data
-        self._rec = np.zeros((0, NCOL))
+        self._rec = np.zeros((0, NCOL_IDEAL))
         self._sim = entry_point(simulate, m, d, 0, 0, self._rec)
         self._eval = entry_point(evaluate_kernel, m.dynamics, m.body, m.mech, d.x, d.md, d.kbuf[-1], d.ws, d.wm, d.mws)
         self._row = entry_point(record_row, m.dynamics, m.body, m.mech, d.x, d.md, 0.0, 0.0, d.ws, d.wm, d.mws, d.xi,
@@ -447,6 +450,11 @@ class DockingSlave(SdhsSlave):
         m, d = self.model, self.data
         stored = self._eval(m.dynamics, m.body, m.mech, d.x, d.md, d.kbuf[-1], d.ws, d.wm, d.mws)
         self._row(m.dynamics, m.body, m.mech, d.x, d.md, self.k * self.dt, stored, d.ws, d.wm, d.mws, d.xi, d.out, self.row)
+        # the located events since the previous row, here the previous communication point (as
+        # the ideal loop's row: the count restarts)
+        self.row[C_EVENTS] = d.ev[EV_SINCE_ROW]
+        self.row[C_T_EVENT] = d.ev[EV_T_LAST]
+        d.ev[EV_SINCE_ROW] = 0.0
 
 
 SLAVES = {DCU: DcuSlave, DOCKING: DockingSlave}

@@ -37,8 +37,9 @@ from sdhs.config.mechanisms import (
     RetractionSpec,
 )
 from sdhs.config.scenario import InitialState, Scenario
-from sdhs.dynamics.outputs import NBASE, ROW, column_names
+from sdhs.dynamics.outputs import NBASE, NCOL, ROW, column_names
 from sdhs.layout import AXES, QUAT
+from sdhs.loops.ideal import EVENT_ROW
 from sdhs.mechanism.interface import MechanismType
 
 DCU = "dcu"
@@ -148,6 +149,8 @@ def docking_outputs(kind: MechanismType) -> list[Variable]:
             continue
         unit, frame, doc = docs[n]
         out.append(_column_variable(n, i, unit, frame, doc, "output"))
+    for b in EVENT_ROW.blocks:  # the ideal loop's own columns, after the DCU's row
+        out.append(_column_variable(b.name, NCOL + EVENT_ROW.at(b.name), b.unit, b.frame, b.doc, "output"))
     if CAPTURED in kind.event_slots:
         out.append(Variable(CAPTURED, "Boolean", "output", "discrete", "", OWN_OUTPUTS[CAPTURED]))
     out.append(Variable(END_CODE, "Integer", "output", "discrete", "", OWN_OUTPUTS[END_CODE]))
