@@ -153,3 +153,56 @@ def test_end_to_end_delay_is_measured_and_alarms_above_the_assumed_delay(tmp_pat
     rig = read_stream_file(tmp_path / "units" / "rig.arrows")
     d = rig.column("e2e_delay_ns").to_numpy()
     assert (d[100:] > 0).all() and np.median(d[100:]) == pytest.approx(e2e["stats_ns"]["p50"], rel=0.2)
+
+
+# ---- the safe stop by the mechanism's state (docs/distributed.md, "Safe stop") --------------
+# The short approach touches at about 1.0 s and captures at about 2.1 s; the mechanism's own
+# retraction is off, so that a latched docking is left alone by the mechanism after the fault.
+CAPTURED = ["--set", "run.require_capture=false", "--set", "mechanism.retraction.enabled=false"]
+
+
+def _stop_respects_the_mechanism(s):
+    """The platform inside its limits, the buffer inside its stroke, the platform settled, and the
+    verdict naming what the stop did."""
+    _limits_ok(s)
+    stop = s["distributed"]["safe_stop"]
+    assert stop["mechanism_within_stroke"], stop
+    assert s["end"]["mechanism_reason"] != "buffer out of stroke", s["end"]
+    assert stop["settled"] and stop["platform_at_rest"], stop
+    assert s["verdict"].startswith("safe stop") and stop["description"] in s["verdict"], s["verdict"]
+    return stop
+
+
+@pytest.mark.parametrize("fault, t_fault", [("outage=0.05@2.5", 2.5), ("kill-dcu@2.5", 2.5)])
+def test_link_fault_after_capture_holds_unloads_and_stays_holding_the_latched_mechanism(tmp_path, fault, t_fault):
+    p, s = _hil(tmp_path, "--duration", "5", *CAPTURED, "--fault", fault)
+    skip_if_host_stalled(s, t_fault)
+    stop = _stop_respects_the_mechanism(s)
+    names = [n for _, n in stop["states"]]
+    # hold, unload (the wrench towards zero), try to retract, find the latch pulling, hold
+    assert names == ["holding", "unloading", "retracting", "held"], stop["states"]
+    assert stop["contact_seen"] and stop["unloaded"] and stop["action"] == "held"
+    assert "latched" in stop["held_because"], stop
+    assert stop["wrench_last"]["F_N"] <= 30.0 and stop["wrench_last"]["M_N_m"] <= 30.0, stop
+    assert stop["t_parking_s"] is None  # it never pulled the latched mechanism home
+    assert p.returncode == 1
+
+
+@pytest.mark.parametrize("fault", ["nan-sample@2.5", "saturate@2.5"])
+def test_sensor_fault_after_capture_holds_the_pose_and_says_it_cannot_unload(tmp_path, fault):
+    p, s = _hil(tmp_path, "--duration", "3.5", *CAPTURED, "--fault", fault)
+    skip_if_host_stalled(s, 2.5)
+    stop = _stop_respects_the_mechanism(s)
+    assert [n for _, n in stop["states"]] == ["holding", "held_fixed"], stop["states"]
+    assert stop["action"] == "held" and "cannot unload" in s["verdict"] and stop["t_parking_s"] is None
+    assert p.returncode == 1
+
+
+def test_fault_in_contact_before_capture_unloads_then_retracts_and_parks(tmp_path):
+    p, s = _hil(tmp_path, "--duration", "5", *CAPTURED, "--fault", "outage=0.05@1.3")
+    skip_if_host_stalled(s, 1.3)
+    stop = _stop_respects_the_mechanism(s)
+    assert stop["contact_seen"] and stop["unloaded"], stop
+    assert [n for _, n in stop["states"]] == ["holding", "unloading", "retracting", "parking"], stop["states"]
+    assert stop["action"] == "parked" and "retracted and parked" in s["verdict"]
+    assert s["distributed"]["platform_final_state"] == "settled"

@@ -297,3 +297,100 @@ def test_platform_check_judges_commands_by_the_stroke_and_legs_by_the_end_stops(
     assert not on_stop["within_stroke"] and not on_stop["legs_within_end_stops"]
     low = _platform_check(hs, rig([lim.length_min - 3e-6], [lim.length_min]))
     assert low["within_stroke"] and low["leg_beyond_stroke_m"] == pytest.approx(3e-6)
+
+
+# ---- the safe stop (docs/distributed.md, "Safe stop") ------------------------------------------
+
+
+def _stop_spec(**kw):
+    from sdhs.config.hil import SafeStopSpec
+
+    return SafeStopSpec(**kw)
+
+
+def test_safe_stop_parks_before_contact_and_holds_unloads_retracts_after():
+    from sdhs.distributed.safety import SafeStop
+
+    s = SafeStop(_stop_spec(), trigger_force=5.0)
+    s.observe(True, 4.9, 0.0)  # below the trigger: no contact
+    s.begin(1.0, "x")
+    assert s.state == "parking" and s.action == "parked" and "no contact" in s.describe(True)
+    s = SafeStop(_stop_spec(hold_time=0.1, unloaded_dwell=0.05, retract_force=150.0), trigger_force=5.0)
+    s.observe(True, 600.0, 40.0)
+    s.begin(2.0, "x")
+    assert s.state == "holding"
+    s.update(2.05, 600.0, 40.0, False)
+    assert s.state == "holding"
+    s.update(2.1, 500.0, 40.0, False)
+    assert s.state == "unloading"
+    t = 2.1
+    for f in (200.0, 50.0, 29.0, 20.0, 10.0):  # within 30 N / 30 N m from 29 N on, dwell 0.05 s
+        t += 0.025
+        s.update(t, f, 5.0, False)
+    assert s.state == "retracting" and s.unloaded
+    s.update(t + 0.1, 151.0, 5.0, False)  # the latch pulls back
+    assert s.state == "held" and "latched" in s.why_held and s.action == "held"
+    s.invalidate(t + 0.2, "sensor lost")
+    assert s.state == "held_fixed" and "cannot unload" in s.describe(True)
+
+
+def test_safe_stop_retracts_to_parking_when_clear_and_holds_without_a_wrench():
+    from sdhs.distributed.safety import SafeStop
+
+    s = SafeStop(_stop_spec(hold_time=0.0, unloaded_dwell=0.0), trigger_force=5.0)
+    s.observe(True, 50.0, 0.0)
+    s.begin(0.0, "x")
+    s.update(0.0, 0.0, 0.0, False)
+    s.update(0.001, 0.0, 0.0, False)
+    assert s.state == "retracting"
+    s.update(0.002, 0.0, 0.0, True)  # far enough without a pull
+    assert s.state == "parking" and "retracted and parked" in s.describe(True)
+    s = SafeStop(_stop_spec(), trigger_force=5.0)
+    s.observe(True, 50.0, 0.0)
+    s.begin(0.0, "x")
+    s.invalidate(0.0, "NaN sample")
+    assert s.state == "held_fixed" and s.action == "held" and not s.sensor_ok
+
+
+def test_comply_location_is_a_damper_admittance_and_unloads_a_spring_at_its_closed_form_rate():
+    """The compiled compliant following against a plain reference: the twist is the plate's force
+    (R_GP R_BS F_S, in G) over b; against a spring on the plate the force decays as
+    (1 - k dt / b)^n exactly (explicit step), towards zero: a sign error would make it grow."""
+    import sdhs
+    from sdhs.dynamics import bodies
+    from sdhs.math.rotations import cardan_yzx_to_R
+    from sdhs.units.scu import ADM_R, ADM_T, ADM_VMAX, ADM_WMAX, NADM, comply_location
+
+    m = sdhs.build_model(sdhs.load_scenario("paper"), hil=True)
+    d = sdhs.make_data(m)
+    q = np.array(m.plan_q[0], dtype=float)
+    R_GP = np.zeros((3, 3))
+    cardan_yzx_to_R(q[3], q[4], q[5], R_GP)
+    R_BS = m.body[bodies.R_BS : bodies.R_BS + 9].reshape(3, 3)
+    b_t, b_r = 1e4, 4e3
+    adm = np.zeros(NADM)
+    adm[ADM_T], adm[ADM_R], adm[ADM_VMAX], adm[ADM_WMAX] = 1 / b_t, 1 / b_r, 10.0, 10.0
+    w_S = np.array([30.0, -20.0, 10.0, 0.0, 0.0, 0.0])
+    tw, qn = np.zeros(6), np.zeros(6)
+    q1 = q.copy()
+    comply_location(m, d, w_S, adm, q1, tw, qn)
+    F_G = R_GP @ R_BS @ w_S[:3]
+    np.testing.assert_allclose(tw[:3], F_G / b_t, rtol=1e-12)
+    r = m.body[bodies.P_BS_B : bodies.P_BS_B + 3] - m.body[bodies.P_BP_B : bodies.P_BP_B + 3]
+    np.testing.assert_allclose(tw[3:], R_GP @ np.cross(r, R_BS @ w_S[:3]) / b_r, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(q1[:3], q[:3] + tw[:3] * m.dt, rtol=0, atol=1e-15)
+    assert float(F_G @ tw[:3]) > 0  # power into the damper: passive
+    # a spring k along G's x on the plate, from 1 mm compressed: F_G = -k (x - x0)
+    k = 7.5e4
+    x0 = q[0] + 1e-3
+    qq = q.copy()
+    n = 200
+    R_SG = (R_GP @ R_BS).T
+    for _ in range(n):
+        F = np.array([-k * (qq[0] - x0), 0.0, 0.0])
+        w = np.zeros(6)
+        w[:3] = R_SG @ F
+        comply_location(m, d, w, adm, qq, tw, qn)
+    expected = -1e-3 * (1 - k * m.dt / b_t) ** n
+    assert abs((qq[0] - x0) - expected) <= 1e-9 * 1e-3 + 1e-3 * 1e-6
+    assert abs(qq[0] - x0) < 0.25e-3  # unloaded: k dt / b = 0.0075 per tick

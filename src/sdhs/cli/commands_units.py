@@ -103,6 +103,7 @@ def rig_cmd(
     port: int = typer.Option(49170, "--port", help="UDP port for the SCU's commands (HIL mode)"),
     dcu: str = typer.Option("127.0.0.1:49171", "--dcu", metavar="HOST:PORT", help="where the sensor samples go"),
     scu: str = typer.Option("127.0.0.1:49173", "--scu", metavar="HOST:PORT", help="where the platform status goes"),
+    scu_sample: Optional[str] = typer.Option(None, "--scu-sample", metavar="HOST:PORT", help="where a copy of the sensor samples goes (the SCU's safe stop measures the mechanism's state)"),
     record: Path = _record_opt("rig"),
     final: Path = _final_opt("rig"),
     publish_port: int = _PUBLISH_OPT,
@@ -128,7 +129,8 @@ def rig_cmd(
     from sdhs.distributed.rig import run_rig
 
     run_rig(_scenario_file(scenario), host, port, _addr(dcu, "--dcu"), _addr(scu, "--scu"), _pacing(pacing), record, final,
-            _faults(fault), wait_go_, publish_port, _rt(rt_priority))
+            _faults(fault), wait_go_, publish_port, _rt(rt_priority),
+            None if scu_sample is None else _addr(scu_sample, "--scu-sample"))
 
 
 @app.command("scu")
@@ -138,6 +140,7 @@ def scu_cmd(
     host: str = _HOST_OPT,
     port: int = typer.Option(49172, "--port", help="UDP port for the DCU's locations"),
     status_port: int = typer.Option(49173, "--status-port", help="UDP port for the platform's status"),
+    sample_port: int = typer.Option(49174, "--sample-port", help="UDP port for the sensor's samples (the safe stop's measurement)"),
     rig: str = typer.Option("127.0.0.1:49170", "--rig", metavar="HOST:PORT", help="where the commands go (platform)"),
     record: Path = _record_opt("scu"),
     final: Path = _final_opt("scu"),
@@ -147,11 +150,11 @@ def scu_cmd(
     wait_go_: bool = _WAIT_GO_OPT,
     rt_priority: int = _RT_OPT,
 ) -> None:
-    """The servo control unit: location -> IK -> limiter -> leg commands; parks on faults."""
+    """The servo control unit: location -> IK -> limiter -> leg commands; stops safely on faults (parks, or holds and unloads after contact)."""
     from sdhs.distributed.scu import run_scu
 
     run_scu(_scenario_file(scenario), host, port, status_port, _addr(rig, "--rig"), _pacing(pacing), record, final,
-            _faults(fault), wait_go_, publish_port, _watchdog(watchdog), _rt(rt_priority))
+            _faults(fault), wait_go_, publish_port, _watchdog(watchdog), _rt(rt_priority), sample_port)
 
 
 @app.command("dcu")

@@ -23,6 +23,31 @@ class CompensationSpec(Strict):
     stiffness: list[NonNegFloat] = Field([0.0] * 6, min_length=6, max_length=6)
 
 
+class SafeStopSpec(Strict):
+    """The SCU's safe stop after contact (docs/distributed.md, "Safe stop"): hold the pose for
+    ``hold_time``, unload by following the measured wrench with the damper admittance
+    1 / ``unload_damping`` (at most ``unload_speed_max``) until |F| <= ``unloaded_force`` and |M| <=
+    ``unloaded_torque`` for ``unloaded_dwell``, then retract towards home at ``retract_speed``;
+    a pull above ``retract_force`` while retracting means the mechanism holds the plate
+    (latched): the SCU then follows it compliantly and stays holding."""
+
+    hold_time: NonNegFloat = Field(0.1, description="time the pose is held before unloading (s)")
+    unload_damping: list[PosFloat] = Field(
+        [1.0e4, 4.0e3], min_length=2, max_length=2,
+        description="damping of the compliant following: translational N s/m, rotational N m s/rad",
+    )
+    unload_speed_max: list[PosFloat] = Field(
+        [0.1, 0.1], min_length=2, max_length=2, description="largest plate speed while unloading: m/s, rad/s"
+    )
+    unloaded_force: PosFloat = Field(30.0, description="|F| at or below which the mechanism counts as unloaded (N)")
+    unloaded_torque: PosFloat = Field(30.0, description="|M| at or below which it counts as unloaded (N m)")
+    unloaded_dwell: NonNegFloat = Field(0.1, description="time both must stay at or below their limits (s)")
+    unload_timeout: PosFloat = Field(10.0, description="unloading longer than this: stay holding, compliantly (s)")
+    retract_speed: PosFloat = Field(0.05, description="speed of the compliant retraction towards home (m/s)")
+    retract_distance: PosFloat = Field(0.05, description="retraction without a pull after which the mechanism is clear: park (m)")
+    retract_force: PosFloat = Field(150.0, description="|F| while retracting that means the mechanism is latched (N)")
+
+
 class HilSpec(Strict):
     """The in-process HIL loop: DCU -> SCU -> platform -> mechanism -> sensor -> DCU."""
 
@@ -34,6 +59,7 @@ class HilSpec(Strict):
     approach_time: PosFloat = Field(3.0, description="time the planner takes from home to the initial pose (s)")
     cruise_time: PosFloat = Field(0.5, description="constant-velocity end of the approach (s)")
     compensation: CompensationSpec = CompensationSpec()
+    safe_stop: SafeStopSpec = SafeStopSpec()
     max_e2e_delay_ms: PosFloat | None = Field(
         None,
         description="end-to-end delay (sensor sample -> leg command applied by the platform) that the loop's stability "

@@ -152,11 +152,13 @@ def warm_rig(m: Model) -> None:
 
 
 def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str, record_path, final_path,
-            faults: list[dict], wait_for_go: bool, publish_port: int | None = None, rt_priority: int = 0) -> int:
+            faults: list[dict], wait_for_go: bool, publish_port: int | None = None, rt_priority: int = 0,
+            scu_sample_addr=None) -> int:
     """Run the rig process on the resolved scenario YAML ``scenario_path``; returns 0.
 
     Receives the SCU's commands on ``host:port`` (through :class:`PlatformAdapter`), sends each
-    tick's sensor sample to ``dcu_addr`` and the platform status to ``scu_addr`` (host, port) and
+    tick's sensor sample to ``dcu_addr`` (and to ``scu_sample_addr`` if given: the SCU measures
+    the mechanism's state for its safe stop) and the platform status to ``scu_addr`` (host, port) and
     publishes its rows on ``publish_port`` (None or 0: any free port). ``pacing``: "lockstep" or
     "realtime" (``rt_priority`` > 0: the OS tuning of
     :func:`sdhs.distributed.unit.unit_executive`). ``faults``: the sensor faults to inject
@@ -265,8 +267,11 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
         sample[SM_R : SM_R + 9] = d.rig_R.ravel()
         sample[SM_REL : SM_REL + 12] = d.rws[RWS_REL : RWS_REL + 12]
         now = time.monotonic_ns()
+        frame = packer.pack(k, now, now, sample)
         try:
-            out.sendto(packer.pack(k, now, now, sample), dcu_addr)
+            out.sendto(frame, dcu_addr)
+            if scu_sample_addr is not None:
+                out.sendto(frame, scu_sample_addr)
         except OSError:
             pass
         adapter.send_status(k, now, rig[RIG_LEGS : RIG_LEGS + 6], rig[RIG_LEGDOT : RIG_LEGDOT + 6])

@@ -7,6 +7,8 @@ flag arrives with the legs at rest; it never resumes by itself.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from sdhs.distributed.faults import FaultLog
@@ -120,3 +122,154 @@ class PlatformStateMachine:
         if r >= 0:
             i = r // 2
             self.latch(F.STROKE, t, f"actual leg {i} = {legs_act[i]:.6f} m outside the stroke")
+
+
+class SafeStop:
+    """The SCU's safe stop, by the mechanism's state (docs/distributed.md, "Safe stop").
+
+    States (``state``): ``armed`` (no fault yet), then
+
+    * ``parking``: no contact was ever measured: home through the limiter, as before contact;
+    * ``holding``: in contact (or after it): the last valid pose, for ``hold_time``;
+    * ``unloading``: the plate follows the measured wrench (damper admittance) until it is
+      within ``unloaded_force`` / ``unloaded_torque`` for ``unloaded_dwell``;
+    * ``retracting``: towards home at ``retract_speed``, still compliant; a pull above
+      ``retract_force`` means the mechanism holds the plate (latched) -> ``held``;
+      ``retract_distance`` without one (the mechanism is clear) -> ``parking``;
+    * ``held``: follow the mechanism compliantly and stay there (latched, or not unloaded in
+      ``unload_timeout``); ``held_fixed``: no valid wrench (sensor fault or link lost): hold the
+      pose, since nothing can be unloaded without a measurement.
+
+    The caller (the SCU) feeds each tick's measurement with :meth:`update` and commands what
+    :attr:`state` says; :meth:`summary` says what was done. Times in s, forces in N, torques in N m.
+    """
+
+    def __init__(self, spec, trigger_force: float):
+        self.spec = spec
+        self.trigger_force = float(trigger_force)
+        self.state = "armed"
+        self.history: list[tuple[float, str]] = []
+        self.contact_seen = False
+        self.t_stop = None
+        self.t_state = 0.0
+        self.t_unloaded = None  # since when the wrench has been within the unloaded limits
+        self.reason = ""
+        self.sensor_ok = True
+        self.wrench_last = (math.nan, math.nan)  # |F|, |M| of the last valid measurement
+        self.wrench_start = (math.nan, math.nan)
+        self.retract_stop_force = None
+        self.unloaded = False
+        self.why_held = ""
+
+    def _go(self, state: str, t: float) -> None:
+        if state != self.state:
+            self.state = state
+            self.t_state = t
+            self.t_unloaded = None
+            self.history.append((float(t), state))
+
+    def observe(self, valid: bool, f: float, m: float) -> None:
+        """A measurement before any fault (|F| = f, |M| = m, ``valid``): remembers a contact."""
+        if valid:
+            self.wrench_last = (f, m)
+            if f >= self.trigger_force:
+                self.contact_seen = True
+
+    def begin(self, t: float, reason: str) -> None:
+        """A fault at time t: park if no contact was ever measured, else hold."""
+        if self.state != "armed":
+            return
+        self.t_stop = t
+        self.reason = reason
+        self.wrench_start = self.wrench_last
+        self._go("holding" if self.contact_seen else "parking", t)
+
+    def invalidate(self, t: float, why: str) -> None:
+        """The wrench can no longer be measured (``why``): hold the pose where it is."""
+        self.sensor_ok = False
+        if self.state in ("holding", "unloading", "retracting", "held"):
+            self.why_held = why
+            self._go("held_fixed", t)
+
+    def _within(self, f: float, m: float) -> bool:
+        return f <= self.spec.unloaded_force and m <= self.spec.unloaded_torque
+
+    def update(self, t: float, f: float, m: float, near_home: bool) -> None:
+        """One tick of the stop at time t with a valid measurement |F| = f, |M| = m;
+        ``near_home``: the retraction has gone far enough without a pull (the SCU then parks)."""
+        sp = self.spec
+        self.wrench_last = (f, m)
+        within = self._within(f, m)
+        if within:
+            if self.t_unloaded is None:
+                self.t_unloaded = t
+        else:
+            self.t_unloaded = None
+        dwelt = self.t_unloaded is not None and t - self.t_unloaded >= sp.unloaded_dwell - 1e-9
+        if self.state == "holding" and t - self.t_state >= sp.hold_time - 1e-9:
+            self._go("unloading", t)
+        elif self.state == "unloading":
+            if dwelt:
+                self.unloaded = True
+                self._go("retracting", t)
+            elif t - self.t_state >= sp.unload_timeout:
+                self.why_held = f"not unloaded within {sp.unload_timeout:g} s"
+                self._go("held", t)
+        elif self.state == "retracting":
+            if f > sp.retract_force:
+                self.retract_stop_force = f
+                self.why_held = f"retraction stopped at |F| = {f:.1f} N > {sp.retract_force:g} N: the mechanism holds the plate (latched)"
+                self._go("held", t)
+            elif near_home:
+                self._go("parking", t)
+
+    @property
+    def stopping(self) -> bool:
+        return self.state != "armed"
+
+    @property
+    def compliant(self) -> bool:
+        """True while the plate follows the measured wrench."""
+        return self.state in ("unloading", "retracting", "held")
+
+    @property
+    def action(self) -> str:
+        """What the stop ended in: ``parked``, ``held`` or ``none`` (no fault)."""
+        if self.state == "armed":
+            return "none"
+        return "parked" if self.state == "parking" else "held"
+
+    def describe(self, settled: bool) -> str:
+        """One line: what the stop did, for the verdict."""
+        f, m = self.wrench_last
+        if self.state == "armed":
+            return "no safe stop"
+        if not self.contact_seen:
+            return "no contact: parked" + ("" if settled else " (not settled)")
+        parts = [f"in contact (|F| = {self.wrench_start[0]:.0f} N at the fault): held the pose"]
+        if self.unloaded:
+            parts.append("unloaded")
+        if self.state == "parking":
+            parts.append("retracted and parked" + ("" if settled else " (not settled)"))
+        elif self.state == "held":
+            parts.append(f"{self.why_held}; holding compliantly at |F| = {f:.0f} N, |M| = {m:.0f} N m"
+                         + ("" if settled else " (not settled)"))
+        elif self.state == "held_fixed":
+            parts.append(f"{self.why_held}: cannot unload; holding the pose (last valid |F| = {f:.0f} N)"
+                         + ("" if settled else " (not settled)"))
+        else:
+            parts.append(f"still {self.state} at the end")
+        return ", ".join(parts)
+
+    def summary(self, settled: bool) -> dict:
+        f, m = self.wrench_last
+        return {"action": self.action, "contact_seen": self.contact_seen, "states": self.history,
+                "unloaded": self.unloaded, "sensor_ok": self.sensor_ok,
+                "wrench_at_fault": {"F_N": _num(self.wrench_start[0]), "M_N_m": _num(self.wrench_start[1])},
+                "wrench_last": {"F_N": _num(f), "M_N_m": _num(m)},
+                "retract_stop_force_N": self.retract_stop_force, "held_because": self.why_held or None,
+                "description": self.describe(settled)}
+
+
+def _num(v: float):
+    return float(v) if math.isfinite(v) else None

@@ -39,7 +39,7 @@ from sdhs.loops import hil as hil_loop
 from sdhs.loops.result import END_KILLED, END_LOCKSTEP_TIMEOUT, RunResult, end_reason
 from sdhs.loops.summary import failure_of, summarize
 from sdhs.mechanism import types as mechanism_types
-from sdhs.mechanism.slots import D_DRIVES
+from sdhs.mechanism.slots import D_DRIVES, END_OUT_OF_STROKE
 from sdhs.model import Model, build_model, make_data, platform_of
 from sdhs.telemetry.results import SCENARIO_FILE, write_results
 from sdhs.telemetry.recorder import read_stream_file
@@ -163,8 +163,8 @@ def run_distributed(spec, out_dir: Path, pacing: str = "lockstep", faults: list[
     for warm in (warm_dcu, warm_scu, warm_rig):  # one compile here, then the units load the cache
         warm(m)
     initial_row(m)
-    ports = free_udp_ports(7, host)
-    p_rig, p_dcu, p_scu, p_status, pub_dcu, pub_scu, pub_rig = ports
+    ports = free_udp_ports(8, host)
+    p_rig, p_dcu, p_scu, p_status, pub_dcu, pub_scu, pub_rig, p_scu_sample = ports
     fault_args = []
     for f in faults:
         text = f["kind"] + (f"={f['value']:g}" if f["value"] is not None else "") + (f"@{f['t']:g}" if f["t"] is not None else "")
@@ -176,9 +176,9 @@ def run_distributed(spec, out_dir: Path, pacing: str = "lockstep", faults: list[
     steal0 = host_steal_s()
     try:
         procs["rig"] = _spawn(["rig", *common, "--port", str(p_rig), "--dcu", f"{host}:{p_dcu}", "--scu", f"{host}:{p_status}",
-                               "--record", str(units_dir / "rig.arrows"), "--final", str(units_dir / "rig.json"),
+                               "--scu-sample", f"{host}:{p_scu_sample}", "--record", str(units_dir / "rig.arrows"), "--final", str(units_dir / "rig.json"),
                                "--publish-port", str(pub_rig), *fault_args], units_dir / "rig.log")
-        procs["scu"] = _spawn(["scu", *common, "--port", str(p_scu), "--status-port", str(p_status), "--rig", f"{host}:{p_rig}",
+        procs["scu"] = _spawn(["scu", *common, "--port", str(p_scu), "--status-port", str(p_status), "--sample-port", str(p_scu_sample), "--rig", f"{host}:{p_rig}",
                                "--record", str(units_dir / "scu.arrows"), "--final", str(units_dir / "scu.json"),
                                "--publish-port", str(pub_scu), *fault_args], units_dir / "scu.log")
         procs["dcu"] = _spawn(["dcu", *common, "--port", str(p_dcu), "--scu", f"{host}:{p_scu}",
@@ -365,6 +365,13 @@ def _platform_check(m: Model, rig) -> dict:
     }
 
 
+def _platform_at_rest(rig, rest_speed: float = 1e-3) -> bool:
+    """True if every actual leg rate of the rig's last row is within ``rest_speed`` (m/s)."""
+    if rig is None or len(rig["k"]) == 0:
+        return False
+    return all(abs(float(rig[f"legdot_act_{i}"][-1])) <= rest_speed for i in range(6))
+
+
 def merge_run(m: Model, out_dir: Path, pacing: str, faults: list[dict], codes: dict, killed, wall: float,
               host_steal: float | None = None) -> HilRunOutcome:
     """Merge the units' recordings and final reports in ``out_dir/units`` into the results folder
@@ -413,6 +420,11 @@ def merge_run(m: Model, out_dir: Path, pacing: str, faults: list[dict], codes: d
         v.setdefault("received", 0)
     t_fault = all_faults[0]["t"] if all_faults else None
     t_park = scu_end.get("t_park")
+    t_stop = scu_end.get("t_detect")
+    stop = dict((scu_f or {}).get("safe_stop") or {})
+    rig_code = int(((rig_f or {}).get("end") or {}).get("code", 0))
+    mech_ok = rig_code != END_OUT_OF_STROKE
+    rest = _platform_at_rest(rig)
     summary["distributed"] = {
         "pacing": pacing,
         "faults_injected": faults,
@@ -428,8 +440,15 @@ def merge_run(m: Model, out_dir: Path, pacing: str, faults: list[dict], codes: d
         "platform_states": (rig_f or {}).get("states"),
         "platform_final_state": (rig_f or {}).get("final_state"),
         "platform_fault_bits": (rig_f or {}).get("fault_names"),
-        "safe_stop": {"t_first_fault_s": t_fault, "t_parking_s": t_park, "settled": scu_end.get("settled", False),
-                      "latency_s": (t_park - t_fault) if (t_park is not None and t_fault is not None) else None},
+        "safe_stop": {"t_first_fault_s": t_fault, "t_stop_s": t_stop, "t_parking_s": t_park,
+                      "action": stop.get("action", "none"), "description": stop.get("description"),
+                      "states": stop.get("states", []), "contact_seen": stop.get("contact_seen"),
+                      "unloaded": stop.get("unloaded"), "wrench_at_fault": stop.get("wrench_at_fault"),
+                      "wrench_last": stop.get("wrench_last"), "held_because": stop.get("held_because"),
+                      "settled": bool(scu_end.get("settled", False)) and rest,
+                      "commands_settled": bool(scu_end.get("settled", False)), "platform_at_rest": rest,
+                      "mechanism_within_stroke": mech_ok,
+                      "latency_s": (t_stop - t_fault) if (t_stop is not None and t_fault is not None) else None},
     }
     summary["faults"] = all_faults
     summary["alarms"] = alarms
@@ -439,8 +458,14 @@ def merge_run(m: Model, out_dir: Path, pacing: str, faults: list[dict], codes: d
             failure = ("unsafe: a leg command left the stroke" if not plat.get("commands_within_stroke", False)
                        else "unsafe: a leg reached its end stop")
             verdict = "unsafe"
-        elif t_park is not None:
-            verdict = f"safe stop: {all_faults[0]['source']}: {all_faults[0]['reason']} at t = {all_faults[0]['t']:.3f} s; parked"
+        elif not mech_ok:
+            failure = "unsafe: the mechanism's buffer left its stroke during the safe stop"
+            verdict = "unsafe"
+        elif t_stop is not None:
+            what = stop.get("description") or "parked"
+            if not rest:
+                what += "; the platform was still moving at the end"
+            verdict = f"safe stop: {all_faults[0]['source']}: {all_faults[0]['reason']} at t = {all_faults[0]['t']:.3f} s; {what}"
             failure = f"stopped on a fault: {all_faults[0]['source']}: {all_faults[0]['reason']}"
         else:
             verdict = f"fault: {all_faults[0]['source']}: {all_faults[0]['reason']} at t = {all_faults[0]['t']:.3f} s"

@@ -9,6 +9,7 @@ import math
 
 from numba import njit
 
+from sdhs.dynamics import bodies
 from sdhs.layout import Block, Layout
 from sdhs.math.rotations import R_to_cardan_yzx, cardan_yzx_to_R
 from sdhs.model.model import COMP_PREDICTION, HP_COMP, HP_HORIZON
@@ -83,3 +84,60 @@ def scu_tick(m, d, q, tw, tw_prev, compensate):
             s += Jf[i, j] * tw[j]
         d.rates_cmd[i] = s
     return flags
+
+
+#: the compliant following's parameters (the safe stop's unloading, docs/distributed.md)
+ADM_T = 0  #: translational admittance 1 / b_t (m/(N s))
+ADM_R = 1  #: rotational admittance 1 / b_r (rad/(N m s))
+ADM_VMAX = 2  #: the plate's largest speed (m/s)
+ADM_WMAX = 3  #: its largest angular speed (rad/s)
+ADM_DRIFT = 4  #: 6 values: a twist added to the compliant one (p_GP_G rate m/s, then w_G rad/s): the retraction
+NADM = 10
+
+
+@njit(cache=True, _nrt=False, fastmath=False)
+def comply_location(m, d, w_S, adm, q, tw, q_next):
+    """Follow the mechanism compliantly for one tick: the plate twist ``tw`` (6,) (v_GP_G m/s,
+    w_G rad/s) = the admittance ``adm`` (NADM,: ADM_*) times the wrench the mechanism exerts on
+    the plate, plus the drift ``adm[ADM_DRIFT:]``; q (6,) (p_GP_G, Phi) advanced by it over m.dt.
+
+    ``w_S`` (6,) = (F_S_S, M_S_S), the sensor's wrench on B at S in S. The plate is fixed to B
+    (R_GP = R_GB), so the force on the plate in G is R_GP R_BS F_S and its moment about P is
+    R_GP (R_BS M_S + (p_BS_B - p_BP_B) x R_BS F_S). A damper admittance (twist = wrench / b) is
+    passive: moving the plate along the force it feels lowers that force towards zero at the
+    rate k / b of the contact's stiffness k. Each part is limited to its largest speed.
+    ``q_next`` (6,) scratch. Allocation-free (d.pm scratch)."""
+    bp = m.body
+    rs = bodies.R_BS
+    fb0 = bp[rs + 0] * w_S[0] + bp[rs + 1] * w_S[1] + bp[rs + 2] * w_S[2]
+    fb1 = bp[rs + 3] * w_S[0] + bp[rs + 4] * w_S[1] + bp[rs + 5] * w_S[2]
+    fb2 = bp[rs + 6] * w_S[0] + bp[rs + 7] * w_S[1] + bp[rs + 8] * w_S[2]
+    mb0 = bp[rs + 0] * w_S[3] + bp[rs + 1] * w_S[4] + bp[rs + 2] * w_S[5]
+    mb1 = bp[rs + 3] * w_S[3] + bp[rs + 4] * w_S[4] + bp[rs + 5] * w_S[5]
+    mb2 = bp[rs + 6] * w_S[3] + bp[rs + 7] * w_S[4] + bp[rs + 8] * w_S[5]
+    rx = bp[bodies.P_BS_B] - bp[bodies.P_BP_B]
+    ry = bp[bodies.P_BS_B + 1] - bp[bodies.P_BP_B + 1]
+    rz = bp[bodies.P_BS_B + 2] - bp[bodies.P_BP_B + 2]
+    mb0 += ry * fb2 - rz * fb1
+    mb1 += rz * fb0 - rx * fb2
+    mb2 += rx * fb1 - ry * fb0
+    R = d.pm[0]
+    cardan_yzx_to_R(q[3], q[4], q[5], R)
+    vn = 0.0
+    wn = 0.0
+    for i in range(3):
+        tw[i] = adm[ADM_T] * (R[i, 0] * fb0 + R[i, 1] * fb1 + R[i, 2] * fb2)
+        tw[3 + i] = adm[ADM_R] * (R[i, 0] * mb0 + R[i, 1] * mb1 + R[i, 2] * mb2)
+        vn += tw[i] * tw[i]
+        wn += tw[3 + i] * tw[3 + i]
+    vn = math.sqrt(vn)
+    wn = math.sqrt(wn)
+    sv = adm[ADM_VMAX] / vn if vn > adm[ADM_VMAX] else 1.0
+    sw = adm[ADM_WMAX] / wn if wn > adm[ADM_WMAX] else 1.0
+    for i in range(3):
+        tw[i] = tw[i] * sv + adm[ADM_DRIFT + i]
+        tw[3 + i] = tw[3 + i] * sw + adm[ADM_DRIFT + 3 + i]
+    # q <- q advanced by tw over one tick (the rotation exactly: R <- exp([w dt]x) R)
+    predict_location(m.dt, m.dt, q, tw, tw, d.pm, q_next)
+    for i in range(6):
+        q[i] = q_next[i]
