@@ -40,11 +40,16 @@ def _layouts():
 MODEL_CODES = {"EXACT": state.EXACT.code, "PAPER": state.PAPER.code}
 
 
+#: arrays that grew since 0ff94c5 by blocks appended at their end (every pinned offset unchanged):
+#: their new sizes. The platform limits: stroke_margin (the soft stroke) after dt.
+GROWN = {"sdhs.platform.limits": {"NLIM": 9}}
+
+
 @pytest.mark.parametrize("module", sorted(PINS))
 def test_offsets_equal_those_of_0ff94c5(module):
     mod = importlib.import_module(module)
     got = {k: MODEL_CODES[k] if k in MODEL_CODES else getattr(mod, k, None) for k in PINS[module]}
-    assert got == PINS[module]
+    assert got == {**PINS[module], **GROWN.get(module, {})}
 
 
 def test_every_layout_is_consistent():

@@ -19,7 +19,8 @@ GEOM = PLATFORM.geometry
 LIMITS = PLATFORM.limits
 LIM = PLATFORM.lim
 DT = PLATFORM.dt
-LO, HI, VMAX, AMAX = LIMITS.length_min, LIMITS.length_max, LIMITS.speed_max, LIMITS.accel_max
+# the command stroke is the soft one, stroke_margin inside [length_min, length_max]
+LO, HI, VMAX, AMAX = LIMITS.soft_length_min, LIMITS.soft_length_max, LIMITS.speed_max, LIMITS.accel_max
 
 
 # ---- pose check ----------------------------------------------------------------------------
@@ -149,8 +150,9 @@ def test_limiter_never_lets_a_violation_through(segments, seed, start_frac, limi
         lim, lo, hi, vmax, amax, dt = LIM, LO, HI, VMAX, AMAX, DT
     else:
         vmax, amax, dt, stroke = limits
-        lo, hi = 1.0, 1.0 + stroke
-        lim = PlatformLimits(lo, hi, vmax, amax, 0.5, 0.5).as_array(dt)
+        margin = 0.01 * stroke * (seed % 3)  # 0, 1 or 2 % of the stroke as the soft margin
+        lim = PlatformLimits(1.0, 1.0 + stroke, vmax, amax, 0.5, 0.5, stroke_margin=margin).as_array(dt)
+        lo, hi = 1.0 + margin, 1.0 + stroke - margin
     start = np.full(6, lo + start_frac * (hi - lo))
     cmds = _stream(segments, start, rng)
     if seed % 7 == 0:
@@ -241,3 +243,50 @@ def test_bad_states_and_commands_are_reported():
     cmd[2] = np.nan
     flags = LM.limiter_step(LIM, state, cmd, out, rep)
     assert flags == LM.LIM_INVALID and np.all(out == 1.8) and int(rep[LM.REP_FLAGS + 2]) == LM.LIM_INVALID
+
+
+# ---- the soft stroke: the actual legs stay inside the hard one ------------------------------
+
+
+def _actual(lim, cmds, start):
+    from sdhs.platform.servo import servo_run
+
+    out, _rep, _flags = limit_leg_commands(lim, cmds, start)
+    st = PLATFORM.servo.new_state(start)
+    act = np.empty_like(out)
+    servo_run(PLATFORM.servo.servo_p, st, out, act)
+    return out, act
+
+
+def test_soft_stroke_margin_is_the_servo_overshoot_bound():
+    sv = PLATFORM.servo
+    bound = sv.overshoot_bound(min(VMAX, sv.speed_max))
+    assert bound <= LIMITS.stroke_margin < bound + 1e-6  # rounded up to a micrometre
+    assert LIMITS.stroke_margin == pytest.approx(0.59e-3, abs=1e-12)
+    assert LO == LIMITS.length_min + LIMITS.stroke_margin and HI == LIMITS.length_max - LIMITS.stroke_margin
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_actual_legs_stay_inside_the_hard_stroke(seed):
+    """Commands into and beyond both ends (ramps at the speed limit, jumps far outside, noise
+    while pressed against an end, reversals): the limited commands through the servo model keep
+    every actual leg inside [length_min, length_max]; without the soft margin the overshoot
+    takes them past it."""
+    rng = np.random.default_rng(seed)
+    start = np.full(6, 1.83)
+    cmds = _stream([("far", 1200, 0.5), ("noise", 300, 1.0), ("far", 2200, -0.5), ("noise", 300, 1.5), ("jump", 300, 1.2),
+                    ("ramp", 800, 1.0), ("far", 300, -0.3), ("far", 400, 1.0)], start, rng)
+    out, act = _actual(LIM, cmds, start)
+    assert out.min() >= LO and out.max() <= HI
+    assert act.max() < LIMITS.length_max and act.min() > LIMITS.length_min
+    assert PLATFORM.servo.end_stop_max - act.max() > PLATFORM.servo.end_stop_max - LIMITS.length_max
+    hard = PlatformLimits(LIMITS.length_min, LIMITS.length_max, VMAX, AMAX, 0.5, 0.5).as_array(DT)
+    _, act0 = _actual(hard, cmds, start)
+    assert act0.max() > LIMITS.length_max + 1e-4 and act0.min() < LIMITS.length_min - 1e-4
+
+
+def test_stroke_margin_validation():
+    with pytest.raises(ValueError, match=r"^limits.stroke_margin: must be >= 0 m and below half the stroke"):
+        PlatformLimits(1.0, 2.0, 1.0, 1.0, 0.5, 0.5, stroke_margin=0.5)
+    with pytest.raises(ValueError, match=r"^limits.stroke_margin"):
+        PlatformLimits(1.0, 2.0, 1.0, 1.0, 0.5, 0.5, stroke_margin=-1e-3)

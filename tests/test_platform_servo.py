@@ -185,3 +185,81 @@ def test_pose_bandwidth_equals_leg_bandwidth_for_small_motion():
         # and the other pose coordinates stay (nearly) still
         others = [i for i in range(6) if i != axis]
         assert np.max(np.hypot(coef[0, others], coef[1, others])) < 1e-2 * amp
+
+
+# ---- overshoot: the soft stroke's margin (servo module doc) ---------------------------------
+
+
+def _run(sp, cmds, x0):
+    st = sp.new_state(np.full(6, x0))
+    out = np.empty((cmds.shape[0], 6))
+    flags = servo.servo_run(sp.servo_p, st, np.ascontiguousarray(cmds), out)
+    return out, flags
+
+
+@pytest.mark.parametrize("zeta", [0.4, 0.7, 0.9])
+@pytest.mark.parametrize("speed", [0.2, 0.5])
+def test_ramp_stop_overshoot_is_the_closed_form(zeta, speed):
+    sp = servo_params(15.0, zeta, 2.0, 5.0, 0.0, 10.0)
+    x0, c_end = 1.0, 1.0 + 0.2
+    t = np.arange(1, 2001) * sp.dt
+    c = np.minimum(x0 + speed * t, c_end)  # ramps at `speed`, stops dead at c_end
+    out, flags = _run(sp, np.repeat(c[:, None], 6, axis=1), x0)
+    assert flags == 0  # linear: no saturation
+    s = out[:, 0].max() - c_end
+    s_cf = servo.ramp_stop_overshoot(sp.natural_frequency, zeta, speed)
+    assert s > 0 and abs(s - s_cf) <= 1e-3 * s_cf, (s, s_cf)
+    k_max = int(np.argmax(out[:, 0]))
+    # and downwards, the mirror image
+    out, _ = _run(sp, np.repeat((2 * x0 - c)[:, None], 6, axis=1), x0)
+    assert abs((2 * x0 - c_end) - out[:, 0].min() - s_cf) <= 1e-3 * s_cf
+    # the peak comes (pi - arccos zeta) / (w_n beta) after the stop, plus the delay
+    k_stop = int(np.argmax(c >= c_end))
+    t_peak = (math.pi - math.acos(zeta)) / (sp.natural_frequency * math.sqrt(1 - zeta**2)) + sp.delay_s
+    assert abs((k_max - k_stop) * sp.dt - t_peak) <= 1.5 * sp.dt
+
+
+def test_overdamped_servo_does_not_overshoot():
+    sp = servo_params(15.0, 1.2, 2.0, 5.0, 0.0, 10.0)
+    assert servo.ramp_stop_overshoot(sp.natural_frequency, 1.2, 0.5) == 0.0 == servo.overshoot_bound(sp.natural_frequency, 1.2, 0.5)
+    c = np.minimum(1.0 + 0.5 * np.arange(1, 2001) * sp.dt, 1.2)
+    out, _ = _run(sp, np.repeat(c[:, None], 6, axis=1), 1.0)
+    assert out.max() <= 1.2 + 1e-12
+
+
+def test_overshoot_bound_is_reached_by_the_worst_rate_limited_command():
+    """The command that rises at the speed limit while G = 1 - H is negative and holds while it is
+    positive (the bound's proof, lobe by lobe) overshoots more than the ramp-stop, by the odd
+    lobes, and no more than the bound; random rate-limited commands stay below it."""
+    zeta, speed = 0.7, 0.5
+    sp = servo_params(15.0, zeta, 2.0, 5.0, 0.0, 10.0)
+    wn = sp.natural_frequency
+    wd = wn * math.sqrt(1 - zeta**2)
+    r = math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2))
+    s_ramp = servo.ramp_stop_overshoot(wn, zeta, speed)
+    bound = servo.overshoot_bound(wn, zeta, speed)
+    assert bound == pytest.approx(s_ramp * (1 + r) / (1 - r), rel=1e-15)
+    zeros = [(n * math.pi - math.acos(zeta)) / wd for n in range(1, 12)]  # G's zeros s_1, s_2, ...
+    n = 3000
+    k_peak = 2000  # the time the overshoot is aimed at (before the delay)
+    s = (k_peak - np.arange(n)) * sp.dt  # how long before the peak each command acts
+    rate = np.zeros(n)
+    for i in range(0, len(zeros) - 1, 2):  # G < 0 on (s_1, s_2), (s_3, s_4), ...
+        rate[(s > zeros[i]) & (s <= zeros[i + 1])] = speed
+    # w(s) = int_0^s rate: the command c - w, built back in time from c = 1.2 at the peak
+    w = np.zeros(n)
+    order = np.argsort(s)
+    w[order] = np.cumsum(np.where(s[order] > 0, rate[order], 0.0)) * sp.dt
+    c = 1.2 - w
+    c[s <= 0] = 1.2
+    out, flags = _run(sp, np.repeat(c[:, None], 6, axis=1), float(c[0]))
+    assert flags == 0
+    worst = out[:, 0].max() - 1.2
+    odd = s_ramp * (1 + r) / (1 - r * r)  # V (L_1 + L_3 + ...), L_1 = s_ramp (1 + r) / V
+    assert worst == pytest.approx(odd, rel=2e-3) and s_ramp < worst <= bound
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        v = np.clip(np.cumsum(rng.normal(0, 0.2, n)), -speed, speed) * rng.choice([0.0, 1.0], n, p=[0.1, 0.9])
+        c = 1.0 + np.cumsum(v) * sp.dt
+        out, _ = _run(sp, np.repeat(c[:, None], 6, axis=1), 1.0)
+        assert (out[:, 0] - c.max()).max() <= bound and (c.min() - out[:, 0]).max() <= bound

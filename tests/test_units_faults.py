@@ -28,6 +28,11 @@ def _hil(out, *args):
 def _limits_ok(summary):
     plat = summary["distributed"]["platform"]
     assert plat["within_stroke"], plat
+    # the soft stroke: commands stroke_margin inside it, the actual legs inside the hard stroke,
+    # the end stops (end_stop_margin beyond it) never near
+    assert plat["stroke_margin_m"] > 0 and plat["leg_cmd_max_m"] <= plat["stroke_max_m"] - plat["stroke_margin_m"] + 1e-12, plat
+    assert plat["legs_within_hard_stroke"] and plat["leg_beyond_stroke_m"] == 0.0, plat
+    assert plat["leg_max_m"] < plat["stroke_max_m"] < plat["end_stop_max_m"] and plat["leg_min_m"] > plat["stroke_min_m"], plat
     # the servo follows limited commands: the actual leg speed stays near the command limit
     assert plat["leg_speed_max_m_s"] <= 1.1 * plat["speed_limit_m_s"], plat
 
@@ -206,3 +211,15 @@ def test_fault_in_contact_before_capture_unloads_then_retracts_and_parks(tmp_pat
     assert [n for _, n in stop["states"]] == ["holding", "unloading", "retracting", "parking"], stop["states"]
     assert stop["action"] == "parked" and "retracted and parked" in s["verdict"]
     assert s["distributed"]["platform_final_state"] == "settled"
+
+
+def test_duplicate_and_corrupt_locations_through_capture_keep_the_legs_inside_the_stroke(tmp_path):
+    """The link faults without a test of their own, over the whole docking (contact at about 1.0 s,
+    capture at about 2.1 s): counted, survived, and the actual legs inside the hard stroke."""
+    p, s = _hil(tmp_path, "--duration", "3", *CAPTURED, "--fault", "duplicate=0.05", "--fault", "corrupt=0.05")
+    inj = s["distributed"]["links"]["location_dcu_to_scu"]["injected"]
+    assert 60 <= inj["duplicated"] <= 250 and 60 <= inj["corrupted"] <= 250, inj
+    _limits_ok(s)
+    assert s["verdict"] != "unsafe" and s["distributed"]["safe_stop"]["mechanism_within_stroke"]
+    skip_if_host_stalled(s, 10.0)
+    assert s["faults"] == [] and s["hil"]["triggered"] and s["verdict"] == "ok", (s["faults"], s["verdict"])

@@ -264,9 +264,10 @@ def test_unit_health_columns_follow_the_executive_record_and_the_trackers():
 
 
 def test_platform_check_judges_commands_by_the_stroke_and_legs_by_the_end_stops():
-    """The servo overshoots its command: with the command on the stroke's end an actual leg may
-    pass it a little, inside the margin to the end stops. That is reported, not judged unsafe;
-    a command outside the stroke, or a leg on its end stop, is."""
+    """Commands are judged by the soft stroke (stroke_margin inside the hard one), actual legs by
+    the end stops: an actual leg past the hard stroke but short of its end stop is reported
+    (legs_within_hard_stroke false, by how much), not judged unsafe; a command outside the soft
+    stroke, or a leg on its end stop, is."""
     from sdhs import build_model, load_scenario
     from sdhs.distributed.supervisor import _platform_check
     from sdhs.model import platform_of
@@ -285,17 +286,19 @@ def test_platform_check_judges_commands_by_the_stroke_and_legs_by_the_end_stops(
             r[f"leg_cmd_applied_{i}"] = np.asarray(legs_cmd, float)
         return r
 
-    top = lim.length_max
-    over = _platform_check(hs, rig([top - 1e-3, top + 25e-6], [top - 1e-3, top]))
+    top, soft = lim.length_max, lim.soft_length_max
+    assert soft == top - lim.stroke_margin and lim.stroke_margin > 0
+    over = _platform_check(hs, rig([top - 1e-3, top + 25e-6], [top - 1e-3, soft]))
     assert over["within_stroke"] and over["commands_within_stroke"] and over["legs_within_end_stops"]
-    assert over["leg_beyond_stroke_m"] == pytest.approx(25e-6)
+    assert over["leg_beyond_stroke_m"] == pytest.approx(25e-6) and not over["legs_within_hard_stroke"]
+    assert over["stroke_margin_m"] == lim.stroke_margin
     inside = _platform_check(hs, rig([top - 1e-3, top - 2e-3], [top - 1e-3, top - 2e-3]))
-    assert inside["within_stroke"] and inside["leg_beyond_stroke_m"] == 0.0
-    bad_cmd = _platform_check(hs, rig([top - 1e-3, top], [top - 1e-3, top + 1e-6]))
+    assert inside["within_stroke"] and inside["leg_beyond_stroke_m"] == 0.0 and inside["legs_within_hard_stroke"]
+    bad_cmd = _platform_check(hs, rig([top - 1e-3, top], [top - 1e-3, soft + 1e-6]))
     assert not bad_cmd["within_stroke"] and not bad_cmd["commands_within_stroke"]
     on_stop = _platform_check(hs, rig([top, servo.end_stop_max], [top, top]))
     assert not on_stop["within_stroke"] and not on_stop["legs_within_end_stops"]
-    low = _platform_check(hs, rig([lim.length_min - 3e-6], [lim.length_min]))
+    low = _platform_check(hs, rig([lim.length_min - 3e-6], [lim.soft_length_min]))
     assert low["within_stroke"] and low["leg_beyond_stroke_m"] == pytest.approx(3e-6)
 
 

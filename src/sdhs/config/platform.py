@@ -56,6 +56,9 @@ class PlatformLimitsSpec(Strict):
     base_joint_angle_max_deg: AngleDeg = stewart_model.PAPER_BASE_JOINT_ANGLE_MAX_DEG
     plate_joint_angle_max_deg: AngleDeg = stewart_model.PAPER_PLATE_JOINT_ANGLE_MAX_DEG
     inverse_condition_min: Annotated[float, Field(ge=0.0, lt=1.0)] = stewart_model.PAPER_INVERSE_CONDITION_MIN
+    #: the soft stroke: commands stay this far (m) inside [length_min, length_max]; "auto" = the
+    #: servo's overshoot bound at the command speed limit (sdhs.platform.servo.overshoot_bound)
+    stroke_margin: Union[Literal["auto"], NonNegFloat] = "auto"
 
     @model_validator(mode="after")
     def _check_range(self):
@@ -114,7 +117,7 @@ class PlatformSpec(Strict):
         from sdhs.platform.geometry import StewartGeometry, symmetric_geometry
         from sdhs.platform.kinematics import FKOptions
         from sdhs.platform.limits import PlatformLimits
-        from sdhs.platform.servo import servo_params
+        from sdhs.platform.servo import servo_params, soft_stroke_margin
 
         if int(dt_ns) != dt_ns or dt_ns <= 0:
             raise ValueError(f"dt_ns: must be a positive integer (got {dt_ns})")
@@ -151,6 +154,9 @@ class PlatformSpec(Strict):
         sv = self.servo
         fk = self.forward_kinematics
         try:
+            margin = lm.stroke_margin
+            if margin == "auto":
+                margin = soft_stroke_margin(sv.bandwidth_hz, sv.damping_ratio, sv.speed_max, lm.speed_max)
             limits = PlatformLimits(
                 length_min=lm.length_min,
                 length_max=lm.length_max,
@@ -159,6 +165,7 @@ class PlatformSpec(Strict):
                 base_joint_angle_max=math.radians(lm.base_joint_angle_max_deg),
                 plate_joint_angle_max=math.radians(lm.plate_joint_angle_max_deg),
                 inverse_condition_min=lm.inverse_condition_min,
+                stroke_margin=margin,
             )
             servo = servo_params(
                 sv.bandwidth_hz,

@@ -326,12 +326,12 @@ def merge_rows(m: Model, dcu, scu, rig) -> np.ndarray:
 def _platform_check(m: Model, rig) -> dict:
     """The platform's safety figures of a run from the rig's rows.
 
-    ``within_stroke``: every applied leg command inside the command stroke (the limiter's
-    guarantee) and every actual leg strictly inside the mechanical end stops, which lie
-    ``servo.end_stop_*`` beyond it. The servo follows its command with overshoot, so an actual
-    leg may pass the command stroke by a little while its command sits on the stroke's end; that
-    excursion is what the margin to the end stops is for, and it is reported
-    (``leg_beyond_stroke_m``, 0 if none) rather than judged unsafe.
+    ``within_stroke``: every applied leg command inside the soft stroke (the limiter's
+    guarantee: ``stroke_margin`` inside [length_min, length_max]) and every actual leg strictly
+    inside the mechanical end stops, which lie ``servo.end_stop_*`` beyond the stroke. The servo
+    follows its command with overshoot; the soft stroke's margin is its bound
+    (docs/platform.md), so an actual leg stays inside the hard stroke [length_min, length_max]
+    (``legs_within_hard_stroke``; how far one passed it: ``leg_beyond_stroke_m``, 0 if none).
     """
     plat = platform_of(m)
     lim = plat.limits
@@ -341,7 +341,7 @@ def _platform_check(m: Model, rig) -> dict:
     legs = np.stack([rig[f"leg_act_{i}"] for i in range(6)], axis=1)
     rates = np.stack([rig[f"legdot_act_{i}"] for i in range(6)], axis=1)
     cmds = np.stack([rig[f"leg_cmd_applied_{i}"] for i in range(6)], axis=1)
-    cmds_ok = bool(cmds.min() >= lim.length_min - 1e-9 and cmds.max() <= lim.length_max + 1e-9)
+    cmds_ok = bool(cmds.min() >= lim.soft_length_min - 1e-9 and cmds.max() <= lim.soft_length_max + 1e-9)
     legs_ok = bool(legs.min() > servo.end_stop_min and legs.max() < servo.end_stop_max)
     beyond = max(0.0, float(lim.length_min - legs.min()), float(legs.max() - lim.length_max))
     return {
@@ -353,12 +353,14 @@ def _platform_check(m: Model, rig) -> dict:
         "leg_speed_max_m_s": float(np.abs(rates).max()),
         "stroke_min_m": float(lim.length_min),
         "stroke_max_m": float(lim.length_max),
+        "stroke_margin_m": float(lim.stroke_margin),
         "end_stop_min_m": float(servo.end_stop_min),
         "end_stop_max_m": float(servo.end_stop_max),
         "speed_limit_m_s": float(lim.speed_max),
         "commands_within_stroke": cmds_ok,
         "legs_within_end_stops": legs_ok,
         "leg_beyond_stroke_m": beyond,
+        "legs_within_hard_stroke": beyond == 0.0,
         "within_stroke": cmds_ok and legs_ok,
         "final_legs_m": [float(v) for v in legs[-1]],
         "home_legs_m": [float(v) for v in plat.home_legs],

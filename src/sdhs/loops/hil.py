@@ -245,4 +245,5 @@ def hil_summary(r: RunResult) -> dict:
     plat = platform_of(m)
     out["stroke_min_m"] = float(plat.limits.length_min)
     out["stroke_max_m"] = float(plat.limits.length_max)
+    out["stroke_margin_m"] = float(plat.limits.stroke_margin)
     return out

@@ -10,6 +10,13 @@ Limits (:class:`PlatformLimits`, flat array ``lim``, layout :data:`LIM`):
 * ``inverse_condition_min``: poses whose scaled Jacobian has a smaller inverse condition
   number count as near-singular
 * ``dt`` (s, in ``lim`` only): the loop step the limiter runs at
+* ``stroke_margin`` (m): the soft stroke. Commands stay inside
+  [length_min + stroke_margin, length_max - stroke_margin], so that an actual leg, which follows
+  its command with the servo's overshoot, stays inside the hard stroke [length_min, length_max]
+  (and the end stops beyond it are never reached). The scenario sizes it from the servo model's
+  worst overshoot (:func:`sdhs.platform.servo.overshoot_bound`, docs/platform.md); 0 = the
+  commands may use the whole stroke. The pose check uses the soft stroke too: a pose whose legs
+  lie in the margin cannot be commanded.
 
 The pose check's values, the limiter's state and its report are the layouts
 :data:`POSE_VALUES`, :data:`LIMITER_STATE` and :data:`LIMITER_REPORT`.
@@ -67,6 +74,7 @@ LIM = Layout(
         scalar("plate_joint_angle_max", "rad", "largest angle between a leg and its plate joint's axis"),
         scalar("inverse_condition_min", "-", "smaller inverse condition numbers count as near-singular"),
         scalar("dt", "s", "the loop step the limiter runs at"),
+        scalar("stroke_margin", "m", "soft stroke: commands stay this far inside [length_min, length_max]"),
     ],
     doc="platform limits, built by PlatformLimits.as_array",
 )
@@ -78,11 +86,12 @@ LIM_BASE_JOINT_MAX = LIM.at("base_joint_angle_max")
 LIM_PLATE_JOINT_MAX = LIM.at("plate_joint_angle_max")
 LIM_INV_COND_MIN = LIM.at("inverse_condition_min")
 LIM_DT = LIM.at("dt")
+LIM_STROKE_MARGIN = LIM.at("stroke_margin")
 NLIM = LIM.size
 
 # ---- pose check ----------------------------------------------------------------------------
-POSE_LENGTH_MIN = 1  #: a leg shorter than length_min
-POSE_LENGTH_MAX = 2  #: a leg longer than length_max
+POSE_LENGTH_MIN = 1  #: a leg shorter than length_min + stroke_margin
+POSE_LENGTH_MAX = 2  #: a leg longer than length_max - stroke_margin
 POSE_BASE_JOINT = 4  #: a base joint angle above base_joint_angle_max
 POSE_PLATE_JOINT = 8  #: a plate joint angle above plate_joint_angle_max
 POSE_SINGULAR = 16  #: inverse condition below inverse_condition_min
@@ -199,11 +208,13 @@ def pose_check(geo, lim, p_GP_G, R_GP, ws, out_values):
     L = ws[PCW_LENGTHS : PCW_LENGTHS + 6]
     leg_jacobian(geo, p_GP_G, R_GP, L, J)
     flags = 0
+    lo_len = lim[LIM_LENGTH_MIN] + lim[LIM_STROKE_MARGIN]
+    hi_len = lim[LIM_LENGTH_MAX] - lim[LIM_STROKE_MARGIN]
     for i in range(6):
         out_values[PV_LENGTH + i] = L[i]
-        if L[i] < lim[LIM_LENGTH_MIN]:
+        if L[i] < lo_len:
             flags |= POSE_LENGTH_MIN
-        if L[i] > lim[LIM_LENGTH_MAX]:
+        if L[i] > hi_len:
             flags |= POSE_LENGTH_MAX
         cb = J[i, 0] * geo[GEO_BASE_AXIS + 3 * i] + J[i, 1] * geo[GEO_BASE_AXIS + 3 * i + 1] + J[i, 2] * geo[GEO_BASE_AXIS + 3 * i + 2]
         cp = 0.0
@@ -274,9 +285,10 @@ def limiter_step(lim, state, cmd, out_legs, out_report):
     the stroke, speed and acceleration limits of ``lim`` given the previous output ``state``
     (layout :data:`LIMITER_STATE`, updated). ``out_report`` (layout :data:`LIMITER_REPORT`):
     command - output per leg (m) and the per-leg LIM_* flags. Returns the OR of all legs' flags (0 = passed through unchanged).
+    The stroke here is the soft one, [length_min + stroke_margin, length_max - stroke_margin].
     """
-    lo_len = lim[LIM_LENGTH_MIN]
-    hi_len = lim[LIM_LENGTH_MAX]
+    lo_len = lim[LIM_LENGTH_MIN] + lim[LIM_STROKE_MARGIN]
+    hi_len = lim[LIM_LENGTH_MAX] - lim[LIM_STROKE_MARGIN]
     vmax = lim[LIM_SPEED_MAX]
     amax = lim[LIM_ACCEL_MAX]
     dt = lim[LIM_DT]
@@ -395,6 +407,17 @@ class PlatformLimits:
     base_joint_angle_max: float
     plate_joint_angle_max: float
     inverse_condition_min: float = 0.0
+    stroke_margin: float = 0.0
+
+    @property
+    def soft_length_min(self) -> float:
+        """The shortest leg command (m): length_min + stroke_margin."""
+        return self.length_min + self.stroke_margin
+
+    @property
+    def soft_length_max(self) -> float:
+        """The longest leg command (m): length_max - stroke_margin."""
+        return self.length_max - self.stroke_margin
 
     def __post_init__(self):
         for name in ("length_min", "length_max", "speed_max", "accel_max", "base_joint_angle_max", "plate_joint_angle_max"):
@@ -408,6 +431,11 @@ class PlatformLimits:
                 raise ValueError(f"limits.{name}: must be < pi rad (got {getattr(self, name)})")
         if not 0.0 <= self.inverse_condition_min < 1.0:
             raise ValueError(f"limits.inverse_condition_min: must be in [0, 1) (got {self.inverse_condition_min})")
+        if not (math.isfinite(self.stroke_margin) and 0.0 <= self.stroke_margin < 0.5 * (self.length_max - self.length_min)):
+            raise ValueError(
+                f"limits.stroke_margin: must be >= 0 m and below half the stroke {0.5 * (self.length_max - self.length_min):.6g} m "
+                f"(got {self.stroke_margin})"
+            )
 
     def as_array(self, dt: float) -> np.ndarray:
         """The kernels' ``lim`` array for loop step ``dt`` (s)."""
@@ -422,6 +450,7 @@ class PlatformLimits:
         lim[LIM_PLATE_JOINT_MAX] = self.plate_joint_angle_max
         lim[LIM_INV_COND_MIN] = self.inverse_condition_min
         lim[LIM_DT] = dt
+        lim[LIM_STROKE_MARGIN] = self.stroke_margin
         return lim
 
 
@@ -444,10 +473,10 @@ def describe_pose_flags(flags: int, values: np.ndarray, limits: PlatformLimits) 
     L = values[POSE_VALUES.span("lengths")]
     if flags & POSE_LENGTH_MIN:
         i = int(np.argmin(L))
-        reasons.append(f"leg {i} length {L[i]:.6g} m < length_min {limits.length_min:.6g} m")
+        reasons.append(f"leg {i} length {L[i]:.6g} m < length_min + stroke_margin {limits.soft_length_min:.6g} m")
     if flags & POSE_LENGTH_MAX:
         i = int(np.argmax(L))
-        reasons.append(f"leg {i} length {L[i]:.6g} m > length_max {limits.length_max:.6g} m")
+        reasons.append(f"leg {i} length {L[i]:.6g} m > length_max - stroke_margin {limits.soft_length_max:.6g} m")
     for flag, block, lim_value, label in (
         (POSE_BASE_JOINT, "base_joint_angles", limits.base_joint_angle_max, "base"),
         (POSE_PLATE_JOINT, "plate_joint_angles", limits.plate_joint_angle_max, "plate"),

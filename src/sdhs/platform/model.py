@@ -22,7 +22,7 @@ import numpy as np
 from sdhs.platform.geometry import StewartGeometry, symmetric_geometry
 from sdhs.platform.kinematics import NWS, FKOptions
 from sdhs.platform.limits import NLS, PlatformLimits, check_pose, limiter_reset
-from sdhs.platform.servo import ServoParams, servo_params
+from sdhs.platform.servo import ServoParams, servo_params, soft_stroke_margin
 
 # ---- paper-sized defaults (single source for paper_platform() and the scenario schema) -----
 PAPER_BASE_RADIUS = 1.0  #: m
@@ -119,7 +119,8 @@ class Platform:
 
 
 def paper_limits() -> PlatformLimits:
-    """The paper-sized default leg and joint limits (the PAPER_* constants; angles in rad)."""
+    """The paper-sized default leg and joint limits (the PAPER_* constants; angles in rad; the soft
+    stroke sized from the paper servo, as the scenario's ``stroke_margin: auto``)."""
     return PlatformLimits(
         length_min=PAPER_LENGTH_MIN,
         length_max=PAPER_LENGTH_MAX,
@@ -128,6 +129,7 @@ def paper_limits() -> PlatformLimits:
         base_joint_angle_max=math.radians(PAPER_BASE_JOINT_ANGLE_MAX_DEG),
         plate_joint_angle_max=math.radians(PAPER_PLATE_JOINT_ANGLE_MAX_DEG),
         inverse_condition_min=PAPER_INVERSE_CONDITION_MIN,
+        stroke_margin=soft_stroke_margin(PAPER_SERVO_BANDWIDTH_HZ, PAPER_SERVO_DAMPING_RATIO, PAPER_SERVO_SPEED_MAX, PAPER_SPEED_MAX),
     )
 
 

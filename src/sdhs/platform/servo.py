@@ -20,6 +20,27 @@ and end stops are then applied per sub-step, and the delay is resolved to one su
 (T_d is rounded to a whole number of sub-steps). The delay line is a ring buffer of past
 commands inside the state array.
 
+Overshoot (the soft stroke of :mod:`sdhs.platform.limits` is sized by it): a command that
+ramps at speed V and stops dead at c is followed with the lag 2 zeta V / w_n; after the stop
+the error e = x - c moves freely from (e, e') = (-2 zeta V / w_n, V) and its first maximum,
+at w_n t = (pi - arccos zeta) / beta after the stop (beta = sqrt(1 - zeta^2)), is
+
+    s_ramp = (V / w_n) exp(-zeta (pi - arccos zeta) / beta)      (0 for zeta >= 1)
+
+(:func:`ramp_stop_overshoot`; the paper servo at V = 0.5 m/s: 0.537 mm). It is not quite the
+worst: with H the step response and G = 1 - H, any command c(t) <= c with |c'| <= V gives
+x - c = -w(0) - int_0^inf G(s) w'(s) ds (w(s) = c - c(t - s) >= 0); the part up to G's first
+zero s_1 is <= 0 (the impulse response is positive there), so x - c <= V int_{s_1}^inf |G| ds.
+G's lobes after s_1 alternate with areas falling by r = exp(-zeta pi / beta) each, and
+s_ramp = V (L_1 - L_2 + ...) = V L_1 / (1 + r), so the bound is
+
+    s_max = s_ramp (1 + r) / (1 - r)                              (:func:`overshoot_bound`)
+
+(1.096 s_ramp at zeta = 0.7: 0.589 mm at 0.5 m/s). The delay only shifts the response; the
+speed of the response stays below V (1 + r) / (1 - r), so when that is below the valve's
+``speed_max`` the servo never saturates and the bound holds for the model exactly (the commands'
+own acceleration limit only lowers the overshoot).
+
 Flat arrays: parameters ``servo_p``, layout :data:`SERVO_PARAMS`, built by :func:`servo_params`;
 state (length :func:`servo_state_size`), layout :data:`SERVO_STATE` followed by the ring
 buffer of the last ``nbuf`` commands (nbuf x 6, m).
@@ -126,6 +147,11 @@ class ServoParams:
     def state_size(self) -> int:
         return servo_state_size(self.servo_p)
 
+    def overshoot_bound(self, speed: float) -> float:
+        """The largest overshoot (m) beyond the commands' extreme for commands within ``speed`` (m/s)
+        (:func:`overshoot_bound`)."""
+        return overshoot_bound(self.natural_frequency, self.damping_ratio, speed)
+
     def frequency_response(self, f_hz) -> np.ndarray:
         """Continuous-time X/C(j 2 pi f) of one leg: second order times the modelled delay."""
         return servo_frequency_response(self.servo_p, f_hz)
@@ -135,6 +161,33 @@ class ServoParams:
         state = np.empty(self.state_size)
         servo_reset(self.servo_p, state, np.ascontiguousarray(legs, dtype=np.float64))
         return state
+
+
+def ramp_stop_overshoot(natural_frequency: float, damping_ratio: float, speed: float) -> float:
+    """The overshoot (m) beyond a command that ramps at ``speed`` (m/s) and stops dead (module doc)."""
+    z = damping_ratio
+    if z >= 1.0:
+        return 0.0
+    beta = math.sqrt(1.0 - z * z)
+    return speed / natural_frequency * math.exp(-z * (math.pi - math.acos(z)) / beta)
+
+
+def overshoot_bound(natural_frequency: float, damping_ratio: float, speed: float) -> float:
+    """The largest overshoot (m) of the linear servo beyond the largest value of any command whose
+    speed stays within ``speed`` (m/s): ramp_stop_overshoot (1 + r) / (1 - r), r = exp(-zeta pi / beta)."""
+    z = damping_ratio
+    if z >= 1.0:
+        return 0.0
+    r = math.exp(-z * math.pi / math.sqrt(1.0 - z * z))
+    return ramp_stop_overshoot(natural_frequency, z, speed) * (1.0 + r) / (1.0 - r)
+
+
+def soft_stroke_margin(bandwidth_hz: float, damping_ratio: float, servo_speed_max: float, speed_max: float) -> float:
+    """The soft stroke's margin (m) (``platform.limits.stroke_margin: auto``): the overshoot bound
+    at the commands' speed limit ``speed_max`` (the valve's ``servo_speed_max`` if lower), rounded
+    up to a whole micrometre."""
+    s = overshoot_bound(natural_frequency(bandwidth_hz, damping_ratio), damping_ratio, min(speed_max, servo_speed_max))
+    return math.ceil(s * 1e6) / 1e6
 
 
 @lru_cache(maxsize=64)
