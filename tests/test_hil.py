@@ -11,6 +11,7 @@ from sdhs.analysis.stability import StabilityProblem
 from sdhs.loops.hil import run_hil
 from sdhs.mechanism import probe_cone as PC
 from sdhs.model import ModelError
+from sdhs.model.model import HP_LIMITS
 from sdhs.platform.servo import bandwidth_factor
 
 
@@ -59,7 +60,8 @@ def _buffer_scenario(ratio, delay_ms, k=1e5, zeta=0.2, zb=0.7):
         "mechanism": {"type": "buffer6", "frame_active": [1.81, 0, 0], "frame_passive": [0, 0, 0], "stiffness": [k, k, k],
                       "damping": [c, c, c], "rot_stiffness": [0, 0, 0], "rot_damping": [0, 0, 0]},
         "platform": {"servo": {"bandwidth_hz": fb, "damping_ratio": zb, "delay_ms": delay_ms}},
-        "hil": {"approach_time": 0.5, "cruise_time": 0.1},
+        # the growth of marginal loops is measured: no runaway detection (as the restitution benchmark)
+        "hil": {"approach_time": 0.5, "cruise_time": 0.1, "limits": {"enabled": False}},
     }
 
 
@@ -96,6 +98,10 @@ def test_paper_hil_captures_with_prediction_and_diverges_without():
     assert comp.end_code == 0
     assert comp.extra["md"][PC.MD_LATCHED] == 1.0
     assert abs(hil_summary(comp)["energy_created_J"]) < 3.0
+    # the runaway detection's defaults leave the paper run alone: E_loop far below its bound
+    assert hil_summary(comp)["runaway"] is None
+    bound = comp.model.hil[HP_LIMITS + 5]
+    assert bound == pytest.approx(0.5 * 13000 * 1300 / 14300 * 0.1**2) and comp.data[:, comp.columns.index("E_loop")].max() < 0.01 * bound
     unc = run_hil(build_model(load_scenario("paper", ["run.duration=6", "run.loop=hil", "hil.compensation.method=none"]),
                               hil=True))
     created = hil_summary(unc).get("energy_created_J", 0.0)
@@ -106,3 +112,86 @@ def test_unreachable_initial_conditions_are_reported():
     s = validate_scenario(dict(impact_scenario(1e5), platform={"home_height": 1.6}))
     with pytest.raises(ModelError, match="hil.approach"):
         build_model(s, hil=True)
+
+
+# ---- runaway detection (docs/hil.md, "Runaway detection") ----------------------------------
+SHORT_PAPER = ["run.loop=hil", "hil.approach_time=0.8", "hil.cruise_time=0.2"]
+LOADS_OFF = [f"hil.limits.{k}=null" for k in ("compression_N", "tension_N", "shear_N", "bending_N_m", "torsion_N_m")]
+
+
+def test_runaway_check_reads_the_interface_loads_with_their_signs():
+    """compression = -F_x, tension = F_x, shear |F_y, F_z|, bending |M_y, M_z|, torsion |M_x| of
+    the measured wrench at S in S (as the campaign's interface_loads), and E_loop; each against
+    its own limit, in that order; non-finite values and null limits never trip."""
+    from sdhs import load_scenario
+    from sdhs.campaign.outcome import interface_loads
+    from sdhs.units.dcu import describe_runaway, runaway_check
+
+    sets = ["hil.limits.compression_N=100", "hil.limits.tension_N=200", "hil.limits.shear_N=300",
+            "hil.limits.bending_N_m=40", "hil.limits.torsion_N_m=50", "hil.limits.energy_J=2.5"]
+    m = build_model(load_scenario("paper", ["run.loop=hil", *sets]), hil=True)
+    assert list(m.hil[HP_LIMITS : HP_LIMITS + 6]) == [100.0, 200.0, 300.0, 40.0, 50.0, 2.5]
+
+    def check(w, e=0.0):
+        return runaway_check(m, np.array(w, dtype=float), e)
+
+    assert check([-99, 0, 0, 0, 0, 0]) == 0 and check([-101, 0, 0, 0, 0, 0]) == 1
+    assert check([199, 0, 0, 0, 0, 0]) == 0 and check([201, 0, 0, 0, 0, 0]) == 2  # F_x > 0 pulls: tension
+    assert check([0, 179, 239, 0, 0, 0]) == 0 and check([0, 181, 241, 0, 0, 0]) == 3  # |(180, 240)| = 300
+    assert check([0, 0, 0, 49, 23.9, 31.9]) == 0 and check([0, 0, 0, 0, 24.1, 32.1]) == 4  # |(24, 32)| = 40
+    assert check([0, 0, 0, -50.1, 0, 0]) == 5 and check([0, 0, 0, 0, 0, 0], 2.6) == 6 and check([0] * 6, -1e9) == 0
+    assert check([np.nan, 0, 0, 0, 0, 0], np.nan) == 0
+    # the same loads as the campaign's outcome
+    w = np.array([[-150.0, 30.0, -40.0, 7.0, 3.0, -4.0]])
+    cols = [f"F_S_S_{a}" for a in "xyz"] + [f"M_S_S_{a}" for a in "xyz"]
+    loads = interface_loads(cols, w)
+    assert (loads["compression_N"][0], loads["shear_N"][0], loads["bending_Nm"][0], loads["torsion_Nm"][0]) == (150.0, 50.0, 5.0, 7.0)
+    info = describe_runaway(m, check(w[0]), w[0], 0.0)
+    assert info["reason"] == "runaway: compression 150 N > hil.limits.compression_N 100 N" and info["limit"] == "hil.limits.compression_N"
+    off = build_model(load_scenario("paper", ["run.loop=hil", "hil.limits.enabled=false"]), hil=True)
+    assert np.isinf(off.hil[HP_LIMITS : HP_LIMITS + 6]).all() and runaway_check(off, -1e12 * np.ones(6), 1e12) == 0
+
+
+def test_in_process_run_stops_at_the_first_sample_above_a_load_limit():
+    from sdhs import load_scenario
+    from sdhs.loops.hil import hil_summary
+    from sdhs.loops.result import END_RUNAWAY
+
+    r = run_hil(build_model(load_scenario("paper", [*SHORT_PAPER, "run.duration=3", "hil.limits.compression_N=300"]), hil=True))
+    assert r.end_code == END_RUNAWAY + 1 and r.end_reason == "runaway: compression above hil.limits.compression_N"
+    ra = hil_summary(r)["runaway"]
+    assert ra["limit"] == "hil.limits.compression_N" and ra["t"] == pytest.approx(r.steps * 1e-3)
+    # detected at the first sample above the limit: by one tick's rise (1 % here), the samples
+    # the DCU used before it all below
+    assert 300.0 < ra["value"] < 303.5
+    compression = -r.data[:, r.columns.index("F_S_S_x")]
+    assert compression.max() < 300.0 and compression.max() > 250.0
+
+
+def test_energy_bound_trips_on_the_unstable_loop():
+    """Without compensation the paper loop is unstable (test above): with the load limits off,
+    the energy bound (the approach's 5.9 J) stops it when E_loop first passes it, long before
+    the hundreds of MJ it reaches unchecked."""
+    from sdhs import load_scenario
+    from sdhs.loops.result import END_RUNAWAY
+
+    r = run_hil(build_model(load_scenario("paper", ["run.duration=6", "run.loop=hil", "hil.compensation.method=none",
+                                                    *LOADS_OFF]), hil=True))
+    assert r.end_code == END_RUNAWAY + 6, r.end_reason
+    ra = r.extra["runaway"]
+    bound = 0.5 * 13000 * 1300 / 14300 * 0.1**2
+    assert ra["limit"] == "hil.limits.energy_J" and ra["bound"] == pytest.approx(bound)
+    assert bound < ra["value"] < 1.05 * bound
+    el = r.data[:, r.columns.index("E_loop")]
+    assert el[-1] == ra["value"] and el[:-1].max() <= bound  # the last row is the tick that tripped
+
+
+def test_invalid_limits_are_bad_input_naming_the_field(tmp_path):
+    import subprocess
+    import sys
+
+    for arg, field in (("hil.limits.compression_N=-5", "hil.limits.compression_N"), ("hil.limits.energy_J=fast", "hil.limits.energy_J")):
+        p = subprocess.run([sys.executable, "-m", "sdhs", "run", "paper", "--loop", "hil", "--out", str(tmp_path / "x"),
+                            "--set", arg], capture_output=True, timeout=120)
+        err = p.stderr.decode().strip()
+        assert p.returncode == 2 and len(err.splitlines()) == 1 and err.startswith(f"error: {field}: "), err

@@ -122,3 +122,35 @@ def test_realtime_paper_run_captures_and_completes(tmp_path):
     assert all(t["ticks_run"] >= 7800 for t in dist["timing"].values())
     # the loop's delay as measured: one step in the loop's order
     assert 0.5e6 < dist["e2e_delay"]["stats_ns"]["p50"] < 1.5e6, dist["e2e_delay"]
+
+
+def test_lockstep_runaway_stops_safely_where_the_in_process_loop_stops(tmp_path):
+    """A (low, test-set) compression limit, reached at first touch: the DCU freezes at the first
+    sample above it and names the limit, the SCU stops safely (holds, unloads, retracts, parks),
+    the platform and the mechanism stay inside their limits; the in-process loop stops in the
+    same tick on the same value. The true load rises on for a few ms after the detection (the
+    loop's delay): within the documented margin (docs/hil.md, 25 % here)."""
+    from sdhs.config.loader import load_scenario
+    from sdhs.loops.hil import run_hil
+    from sdhs.model import build_model
+    from sdhs.telemetry.parquet import read_telemetry
+
+    p, s = _hil(tmp_path, "--duration", "2.5", "--set", "hil.limits.compression_N=300", "--set", "run.require_capture=false",
+                "--set", "mechanism.retraction.enabled=false")
+    assert p.returncode == 1, p.stderr.decode()[-2000:]
+    ra = s["hil"]["runaway"]
+    assert ra["limit"] == "hil.limits.compression_N" and ra["bound"] == 300.0 and 300.0 < ra["value"] < 303.5
+    first = s["faults"][0]
+    assert first["source"] == "dcu" and first["reason"].startswith("runaway: compression") and "hil.limits.compression_N" in first["reason"]
+    assert s["verdict"].startswith("safe stop: dcu: runaway: compression") and s["distributed"]["ends"]["dcu"]["frozen"]
+    stop = s["distributed"]["safe_stop"]
+    assert stop["latency_s"] == 0.0 and stop["contact_seen"] and stop["action"] == "parked" and stop["settled"], stop
+    assert stop["mechanism_within_stroke"] and s["distributed"]["platform"]["within_stroke"]
+    assert s["distributed"]["platform"]["legs_within_hard_stroke"]
+    d = read_telemetry(tmp_path / "telemetry.parquet")
+    after = d["t"] >= ra["t"]
+    assert (-d["F_S_S_true_x"][after]).max() <= 1.25 * 300.0
+    # the in-process loop: the same tick, the same value
+    r = run_hil(build_model(load_scenario(str(tmp_path / "scenario.yaml")), hil=True))
+    assert r.extra["runaway"]["limit"] == ra["limit"] and r.extra["runaway"]["t"] == pytest.approx(ra["t"], abs=1e-9)
+    assert r.extra["runaway"]["value"] == pytest.approx(ra["value"], rel=1e-12)

@@ -54,7 +54,8 @@ def impact_scenario(stiffness: float, damping_ratio: float = 0.1, delay_ms: floa
         "initial": {"relative": {"lateral_offset": [0.0, 0.0], "cardan": [0.0, 0.0, 0.0],
                                   "approach_velocity": [V0, 0.0, 0.0], "gap": 0.005}},
         "hil": {"platform_model": "ideal", "delay_ms": delay_ms, "trigger_force": 1.0, "approach_time": 1.0,
-                "cruise_time": 0.3, "compensation": comp},
+                "cruise_time": 0.3, "compensation": comp,
+                "limits": {"enabled": False}},  # a benchmark of the loop's error: unstable loops run to the end
     }
 
 

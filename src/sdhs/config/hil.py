@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from sdhs.config.types import NonNegFloat, PosFloat, Strict
 
@@ -48,6 +48,46 @@ class SafeStopSpec(Strict):
     retract_force: PosFloat = Field(150.0, description="|F| while retracting that means the mechanism is latched (N)")
 
 
+#: The IDSS soft-capture system's interface load limits (IDSS IDD, soft capture: compression,
+#: tension, shear (N), bending, torsion (N m)): the rating of the soft-capture class of mechanism
+#: the paper's probe/cone stands for, and the defaults of ``hil.limits`` (docs/hil.md).
+IDSS_SOFT_CAPTURE_LOADS = {"compression_N": 3500.0, "tension_N": 3900.0, "shear_N": 3200.0, "bending_N_m": 2800.0,
+                           "torsion_N_m": 1500.0}
+
+
+class LimitsSpec(Strict):
+    """Runaway detection (docs/hil.md, "Runaway detection"): the loop stops safely when a load of
+    the measured wrench at S in S (compression -F_x, tension F_x, shear |F_y, F_z|, bending
+    |M_y, M_z|, torsion |M_x|, as ``sdhs.campaign.outcome.interface_loads``) exceeds its limit, or
+    the loop's energy E_loop (the passivity observer) exceeds ``energy_J``. null = that limit off;
+    ``enabled: false`` = no detection at all."""
+
+    enabled: bool = Field(True, description="detect runaways (false: none of the limits below)")
+    compression_N: PosFloat | None = Field(IDSS_SOFT_CAPTURE_LOADS["compression_N"], description="largest compression -F_x (N)")
+    tension_N: PosFloat | None = Field(IDSS_SOFT_CAPTURE_LOADS["tension_N"], description="largest tension F_x (N)")
+    shear_N: PosFloat | None = Field(IDSS_SOFT_CAPTURE_LOADS["shear_N"], description="largest shear |F_y, F_z| (N)")
+    bending_N_m: PosFloat | None = Field(IDSS_SOFT_CAPTURE_LOADS["bending_N_m"], description="largest bending |M_y, M_z| (N m)")
+    torsion_N_m: PosFloat | None = Field(IDSS_SOFT_CAPTURE_LOADS["torsion_N_m"], description="largest torsion |M_x| (N m)")
+    energy_J: float | str | None = Field(
+        "auto", description="largest energy the loop may create, E_loop (J); auto: the approach's kinetic energy "
+        "1/2 mu v^2 (mu the reduced mass), at least 1 J"
+    )
+
+    @field_validator("energy_J", mode="before")
+    @classmethod
+    def _energy(cls, v):
+        if v is None or v == "auto":
+            return v
+        if isinstance(v, str):  # YAML reads 1e3 as a string
+            try:
+                v = float(v)
+            except ValueError:
+                pass
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (v > 0.0 and v < float("inf")):
+            raise ValueError("must be a number > 0 (J), auto or null")
+        return float(v)
+
+
 class HilSpec(Strict):
     """The in-process HIL loop: DCU -> SCU -> platform -> mechanism -> sensor -> DCU."""
 
@@ -60,6 +100,7 @@ class HilSpec(Strict):
     cruise_time: PosFloat = Field(0.5, description="constant-velocity end of the approach (s)")
     compensation: CompensationSpec = CompensationSpec()
     safe_stop: SafeStopSpec = SafeStopSpec()
+    limits: LimitsSpec = LimitsSpec()
     max_e2e_delay_ms: PosFloat | None = Field(
         None,
         description="end-to-end delay (sensor sample -> leg command applied by the platform) that the loop's stability "

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Literal, Union
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from sdhs.config.types import NonNegFloat, PosFloat, Strict, Vec3
 from sdhs.platform import model as stewart_model
@@ -58,7 +58,21 @@ class PlatformLimitsSpec(Strict):
     inverse_condition_min: Annotated[float, Field(ge=0.0, lt=1.0)] = stewart_model.PAPER_INVERSE_CONDITION_MIN
     #: the soft stroke: commands stay this far (m) inside [length_min, length_max]; "auto" = the
     #: servo's overshoot bound at the command speed limit (sdhs.platform.servo.overshoot_bound)
-    stroke_margin: Union[Literal["auto"], NonNegFloat] = "auto"
+    stroke_margin: float | str = "auto"
+
+    @field_validator("stroke_margin", mode="before")
+    @classmethod
+    def _margin(cls, v):
+        if v == "auto":
+            return v
+        if isinstance(v, str):  # YAML reads 1e3 as a string
+            try:
+                v = float(v)
+            except ValueError:
+                pass
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (v >= 0.0 and v < float("inf")):
+            raise ValueError("must be a length >= 0 (m) or auto")
+        return float(v)
 
     @model_validator(mode="after")
     def _check_range(self):

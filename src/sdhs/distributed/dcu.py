@@ -4,7 +4,9 @@
 Per tick k the DCU uses the rig's sample of tick k-1 (lockstep: it waits for exactly that one;
 realtime: the newest that has arrived). A NaN or saturated sample latches a sensor fault: the
 DCU freezes the virtual bodies (stops integrating) and sends ``dcu_state = 1`` (frozen), on
-which the SCU parks. It also records the rows of the in-process loop's DCU columns (the
+which the SCU stops safely. So does a runaway (:func:`sdhs.units.dcu.runaway_check`: a load of
+the measured wrench or the loop's energy ``E_loop`` beyond ``hil.limits``), checked each tick on
+the values the in-process loop checks in the same tick. It also records the rows of the in-process loop's DCU columns (the
 dynamics' columns, the energy observer ``E_loop``, ``dcu_active``).
 """
 
@@ -40,7 +42,7 @@ from sdhs.net.sequence import health_columns
 from sdhs.sensor.ft_sensor import SAT_ANY
 from sdhs.telemetry.recorder import StreamRecorder
 from sdhs.telemetry.stream import Publisher
-from sdhs.units.dcu import dcu_start, dcu_tick, loop_power
+from sdhs.units.dcu import dcu_start, dcu_tick, describe_runaway, loop_power, runaway_check
 from sdhs.units.entry import entry_point
 
 STATE_TRACKING = 0
@@ -72,6 +74,7 @@ def warm_dcu(m: Model) -> None:
     d = make_data(m)
     dcu_tick(m, d, 0, 0.0)
     loop_power(m, d, np.zeros(12))
+    runaway_check(m, d.w_meas, 0.0)
     b = np.zeros(packets.frame_size(NSAMPLE), dtype=np.uint8)
     wire.pack_frame(b, 0, 0, 0, SAMPLE_SCHEMA, SOURCE_RIG, np.zeros(NSAMPLE))
     ArrayDecoder(wire.decode_frame, sample_message(NSAMPLE), (SAMPLE_SCHEMA, SOURCE_RIG))  # loads the decoder
@@ -126,11 +129,12 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
     buf_u8 = np.frombuffer(buf, dtype=np.uint8)
     inject = SendFaults([f for f in faults if f["kind"] in ("packet-loss", "outage", "duplicate", "reorder", "corrupt")])
     st = {"code": 0, "end": "completed", "steps": 0, "e_loop": 0.0, "active": False, "frozen": False,
-          "t_freeze": None, "sent": 0, "t_last_tick": 0.0, "caught_up": 0}
+          "t_freeze": None, "sent": 0, "t_last_tick": 0.0, "caught_up": 0, "runaway": None}
     t_origin = [0]
     warm_dcu(m)  # compile (or load) the kernels before 'ready': the first tick must not wait for numba
     tick = entry_point(dcu_tick, m, d, 0, 0.0)  # typed once (sdhs.units.entry)
     power = entry_point(loop_power, m, d, rel)
+    runaway = entry_point(runaway_check, m, d.w_meas, 0.0)
     freeze_kernels()
     t0 = wait_go(wait_for_go)
     t0 += PHASE_NS
@@ -223,6 +227,13 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
             # the energy observer and the row of tick k-1 (the in-process loop's order)
             if got and st["active"] and not st["frozen"]:
                 st["e_loop"] += power(m, d, rel) * dt
+            if st["active"] and not st["frozen"]:
+                rc = runaway(m, d.w_meas, st["e_loop"])
+                if rc != 0:  # a load or the loop's energy beyond its limit: freeze; the SCU stops safely
+                    st["frozen"] = True
+                    st["t_freeze"] = t
+                    st["runaway"] = dict(describe_runaway(m, rc, d.w_meas, st["e_loop"]), t=t)
+                    log.add(t, st["runaway"]["reason"] + "; bodies frozen")
             record(k, code)
             if code != 0:
                 finish(k, t, code, f"rig end code {code}")

@@ -274,7 +274,7 @@ def run_scu(scenario_path, host: str, port: int, status_port: int, rig_addr, pac
                 flags = FLAG_DONE
                 st["end"] = "end of run (DCU)"
             elif msg.dcu_state == DCU_FROZEN and not stop.stopping:
-                park(t, "DCU froze the virtual bodies (sensor fault)")
+                park(t, "DCU froze the virtual bodies (a sensor fault or a runaway)")
         if stop.stopping:
             mode, lflags = stop_tick(t, valid, f, mm)
         else:

@@ -397,7 +397,8 @@ def merge_run(m: Model, out_dir: Path, pacing: str, faults: list[dict], codes: d
     md = np.array(rig_f["md"]) if rig_f else m.md0.copy()
     dst = np.array(dcu_f["dst"]) if dcu_f else make_data(m).dst
     res = RunResult(m, cols, data, steps, code, end_reason(code, kind.end_reasons), wall,
-                    {"md": md, "x": None, "dst": dst, "e_loop": float(dcu_end.get("e_loop", 0.0))})
+                    {"md": md, "x": None, "dst": dst, "e_loop": float(dcu_end.get("e_loop", 0.0)),
+                     "runaway": dcu_end.get("runaway")})
     summary = summarize(res)
     summary["loop"] = "distributed"
     summary["hil"] = hil_loop.hil_summary(res)

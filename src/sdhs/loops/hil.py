@@ -27,7 +27,7 @@ from sdhs.dynamics import outputs
 from sdhs.dynamics.integrators import NSTAGE_MAX
 from sdhs.dynamics.two_body import Measured, all_finite, evaluate
 from sdhs.layout import Block, Layout, scalar
-from sdhs.loops.result import END_NO_CONTACT, END_NONFINITE, RunResult, end_reason
+from sdhs.loops.result import END_NO_CONTACT, END_NONFINITE, END_RUNAWAY, RunResult, end_reason
 from sdhs.math.rotations import R_to_cardan_yzx
 from sdhs.mechanism import types as mechanism_types
 from sdhs.mechanism.slots import D_DRIVES, NDISS, NTEL, NXM
@@ -44,7 +44,7 @@ from sdhs.model.model import (
     RIG_W_S,
     RWS_REL,
 )
-from sdhs.units.dcu import dcu_start, dcu_tick, loop_power
+from sdhs.units.dcu import dcu_start, dcu_tick, describe_runaway, loop_power, runaway_check
 from sdhs.units.rig import rig_telemetry, rig_tick
 from sdhs.units.scu import scu_tick
 
@@ -133,6 +133,12 @@ def hil_simulate(m, d, k0, n_steps, rec):
     for j in range(n_steps):
         k = k0 + j  # this tick starts at t_k and ends at t_{k+1}
         t = k * dt
+        if d.dst[DST_ACTIVE] != 0.0:
+            # runaway detection on the sample the DCU is about to use and the energy so far (the
+            # distributed DCU checks the same values in its tick k)
+            rc = runaway_check(m, d.w_meas, d.e_loop[0])
+            if rc != 0:
+                return j, END_RUNAWAY + rc
         active = dcu_tick(m, d, k, t)
         if not active and k >= n_plan - 1:
             return j, END_NO_CONTACT
@@ -197,8 +203,10 @@ def run_hil(m: Model, progress=None) -> RunResult:
     wall = time.perf_counter() - t0
     n_used = k // re + 1 + (1 if (code != 0 and k % re) else 0)
     kind = mechanism_types.by_code(m.mech_code)
-    return RunResult(m, hil_columns(m), rec[:n_used], k, code, end_reason(code, kind.end_reasons), wall,
-                     {"md": d.md, "x": d.x, "aux": d.aux, "dst": d.dst, "e_loop": float(d.e_loop[0])})
+    extra = {"md": d.md, "x": d.x, "aux": d.aux, "dst": d.dst, "e_loop": float(d.e_loop[0])}
+    if END_RUNAWAY < code <= END_RUNAWAY + 6:
+        extra["runaway"] = dict(describe_runaway(m, code - END_RUNAWAY, d.w_meas, d.e_loop[0]), t=k * m.dt)
+    return RunResult(m, hil_columns(m), rec[:n_used], k, code, end_reason(code, kind.end_reasons), wall, extra)
 
 
 def hil_summary(r: RunResult) -> dict:
@@ -218,6 +226,7 @@ def hil_summary(r: RunResult) -> dict:
         "triggered": bool(dst[DST_ACTIVE]),
         "trigger_time_s": float(dst[DST_T_TRIGGER]) if dst[DST_ACTIVE] else None,
         "E_loop_J": float(r.extra["e_loop"]),
+        "runaway": r.extra.get("runaway"),  # what stopped the run, if a runaway limit did (docs/hil.md)
     }
     if active.any():
         i0 = int(np.argmax(active))

@@ -10,10 +10,14 @@ END_OK = 0
 END_NONFINITE = -1  #: the state became NaN/inf (a model or parameter error)
 END_LOCKSTEP_TIMEOUT = -2  #: distributed lockstep: a unit's input did not come
 END_KILLED = -3  #: distributed: the DCU ended without its final report
+END_RUNAWAY = 80  #: HIL: + 1 + the index of the runaway limit exceeded (sdhs.units.dcu.runaway_check)
 END_NO_CONTACT = 90  #: HIL: the approach ran out without a first touch
 END_FK = 100  #: HIL: + FK status: the platform's forward kinematics failed
 
 _FK_TEXT = {1: "not converged", 2: "singular", 3: "no descent", 4: "bad input"}
+#: the runaway limits (sdhs.model.model.RUNAWAY_KEYS order) and what each bounds
+_RUNAWAY_TEXT = (("compression_N", "compression"), ("tension_N", "tension"), ("shear_N", "shear"),
+                 ("bending_N_m", "bending"), ("torsion_N_m", "torsion"), ("energy_J", "the loop's energy E_loop"))
 
 LOOP_END_REASONS = {
     END_NONFINITE: "state became non-finite (NaN/inf): check parameters and step",
@@ -21,6 +25,7 @@ LOOP_END_REASONS = {
     END_KILLED: "the DCU ended without its final report (killed)",
     END_NO_CONTACT: "no first touch: the approach ran out without contact",
     **{END_FK + code: f"platform forward kinematics failed ({text})" for code, text in _FK_TEXT.items()},
+    **{END_RUNAWAY + 1 + i: f"runaway: {text} above hil.limits.{key}" for i, (key, text) in enumerate(_RUNAWAY_TEXT)},
 }
 
 

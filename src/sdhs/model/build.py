@@ -35,6 +35,8 @@ from sdhs.mechanism.initial_conditions import body_initial_states, relative_init
 from sdhs.model.model import (
     COMPENSATIONS,
     HP_APPROACH,
+    HP_LIMITS,
+    RUNAWAY_KEYS,
     HP_COMP,
     HP_DELAY,
     HP_HORIZON,
@@ -52,6 +54,34 @@ from sdhs.model.model import (
 class ModelError(ValueError):
     """A scenario from which no Model can be built (the message names the field)."""
 
+
+
+def approach_energy(spec) -> float:
+    """The approach's kinetic energy 1/2 mu v^2 (J): mu the reduced mass of the two bodies, v the
+    relative velocity at the start (``initial.relative.approach_velocity``, else the difference
+    of the bodies' initial velocities)."""
+    ma, mb = spec.active.mass, spec.passive.mass
+    if spec.initial.relative is not None:
+        v = np.asarray(spec.initial.relative.approach_velocity, dtype=float)
+    else:
+        v = np.asarray(spec.passive.initial.v_N, dtype=float) - np.asarray(spec.active.initial.v_N, dtype=float)
+    return 0.5 * ma * mb / (ma + mb) * float(v @ v)
+
+
+def runaway_limits(spec) -> np.ndarray:
+    """``hil.limits`` as the Model's HP_LIMITS block (RUNAWAY_KEYS order; inf = off). ``energy_J:
+    auto`` = the approach's kinetic energy (:func:`approach_energy`), at least 1 J."""
+    lim = spec.hil.limits
+    out = np.full(len(RUNAWAY_KEYS), np.inf)
+    if not lim.enabled:
+        return out
+    for i, key in enumerate(RUNAWAY_KEYS):
+        v = getattr(lim, key)
+        if v == "auto":
+            v = max(approach_energy(spec), 1.0)
+        if v is not None:
+            out[i] = float(v)
+    return out
 
 def _frozen(a, dtype=float) -> np.ndarray:
     a = np.array(a, dtype=dtype)
@@ -229,6 +259,7 @@ def build_model(spec: Scenario, hil: bool | None = None) -> Model:
         raise ModelError("hil.compensation.stiffness: force_correction needs the estimated contact stiffness (6 values)")
     hp[HP_QAG : HP_QAG + 4] = spec.active.static_frame.q_AG
     hp[HP_APPROACH] = h.approach_time
+    hp[HP_LIMITS : HP_LIMITS + 6] = runaway_limits(spec)
     empty_plan = _frozen(np.zeros((0, 6)))
     m = Model(
         dynamics=dynamics,

@@ -47,6 +47,8 @@ HIL = Layout("model.hil", [
     Block("k_correction", 6, "N/m, N m/rad", "G", "force correction's estimated contact stiffness (x, y, z; rotations)"),
     quat("q_AG", "G's orientation on A (the DCU's bumpless start)"),
     scalar("approach_time", "s", "the planner's time from home to the initial pose"),
+    Block("limits", 6, "N, N m, J", "S", "runaway limits: compression, tension, shear (N), bending, torsion (N m), "
+          "E_loop (J); inf = off (sdhs.units.dcu.runaway_check)"),
 ])
 HP_IDEAL = HIL.at("ideal_platform")
 HP_DELAY = HIL.at("delay_steps")
@@ -56,6 +58,9 @@ HP_HORIZON = HIL.at("horizon")
 HP_KCORR = HIL.at("k_correction")
 HP_QAG = HIL.at("q_AG")
 HP_APPROACH = HIL.at("approach_time")
+HP_LIMITS = HIL.at("limits")
+#: the runaway limits in the order of the HP_LIMITS block (scenario keys hil.limits.<name>)
+RUNAWAY_KEYS = ("compression_N", "tension_N", "shear_N", "bending_N_m", "torsion_N_m", "energy_J")
 NHP = HIL.size
 
 # ---- the DCU's discrete state (Data.dst) ----------------------------------------------------

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from sdhs.dynamics import bodies
@@ -38,8 +39,10 @@ from sdhs.model.model import (
     DST_T_TRIGGER,
     HP_COMP,
     HP_KCORR,
+    HP_LIMITS,
     HP_QAG,
     HP_TRIGGER,
+    RUNAWAY_KEYS,
 )
 
 
@@ -201,3 +204,49 @@ def loop_power(m, d, rel):
     for i in range(3):
         dp += F[i] * (ws[W_VGB + i] - rel[3 + i]) + M[i] * (ws[W_WGB + i] - rel[6 + i])
     return dp
+
+
+#: the runaway limits' words and units (RUNAWAY_KEYS order)
+RUNAWAY_WORDS = (("compression", "N"), ("tension", "N"), ("shear", "N"), ("bending", "N m"), ("torsion", "N m"),
+                 ("E_loop", "J"))
+
+
+@njit(cache=True, _nrt=False, fastmath=False)
+def runaway_load(w_S, e_loop, i):
+    """Value i (RUNAWAY_KEYS order) of the measured wrench ``w_S`` (6,) = (F_S_S, M_S_S) at S in S
+    and the loop's energy ``e_loop`` (J): compression -F_x, tension F_x (each >= 0), shear
+    |F_y, F_z|, bending |M_y, M_z|, torsion |M_x|, E_loop (sdhs.campaign.outcome.interface_loads)."""
+    if i == 0:
+        return -w_S[0] if w_S[0] < 0.0 else 0.0
+    if i == 1:
+        return w_S[0] if w_S[0] > 0.0 else 0.0
+    if i == 2:
+        return math.sqrt(w_S[1] * w_S[1] + w_S[2] * w_S[2])
+    if i == 3:
+        return math.sqrt(w_S[4] * w_S[4] + w_S[5] * w_S[5])
+    if i == 4:
+        return abs(w_S[3])
+    return e_loop
+
+
+@njit(cache=True, _nrt=False, fastmath=False)
+def runaway_check(m, w_S, e_loop):
+    """0, or 1 + the index (RUNAWAY_KEYS order) of the first of the Model's runaway limits
+    (m.hil[HP_LIMITS:], inf = off) that the measured wrench ``w_S`` (6,) or the loop's energy
+    ``e_loop`` (J) exceeds. A non-finite value is no runaway (the sensor check's fault)."""
+    for i in range(6):
+        if runaway_load(w_S, e_loop, i) > m.hil[HP_LIMITS + i]:
+            return i + 1
+    return 0
+
+
+def describe_runaway(m, code: int, w_S, e_loop: float) -> dict:
+    """What :func:`runaway_check`'s ``code`` (> 0) found, in words and numbers: {limit (the scenario
+    key), value, bound, unit, reason ("compression 812 N > hil.limits.compression_N 800 N")}."""
+    i = int(code) - 1
+    word, unit = RUNAWAY_WORDS[i]
+    value = float(runaway_load(np.ascontiguousarray(w_S, dtype=np.float64), float(e_loop), i))
+    bound = float(m.hil[HP_LIMITS + i])
+    key = f"hil.limits.{RUNAWAY_KEYS[i]}"
+    return {"limit": key, "value": value, "bound": bound, "unit": unit,
+            "reason": f"runaway: {word} {value:.4g} {unit} > {key} {bound:.4g} {unit}"}
