@@ -39,7 +39,7 @@ from sdhs.loops import hil as hil_loop
 from sdhs.loops.result import END_KILLED, END_LOCKSTEP_TIMEOUT, RunResult, end_reason
 from sdhs.loops.summary import failure_of, summarize
 from sdhs.mechanism import types as mechanism_types
-from sdhs.mechanism.slots import D_DRIVES
+from sdhs.mechanism.slots import D_DRIVES, END_OUT_OF_STROKE
 from sdhs.model import Model, build_model, make_data, platform_of
 from sdhs.telemetry.results import SCENARIO_FILE, write_results
 from sdhs.telemetry.recorder import read_stream_file
@@ -163,8 +163,8 @@ def run_distributed(spec, out_dir: Path, pacing: str = "lockstep", faults: list[
     for warm in (warm_dcu, warm_scu, warm_rig):  # one compile here, then the units load the cache
         warm(m)
     initial_row(m)
-    ports = free_udp_ports(7, host)
-    p_rig, p_dcu, p_scu, p_status, pub_dcu, pub_scu, pub_rig = ports
+    ports = free_udp_ports(8, host)
+    p_rig, p_dcu, p_scu, p_status, pub_dcu, pub_scu, pub_rig, p_scu_sample = ports
     fault_args = []
     for f in faults:
         text = f["kind"] + (f"={f['value']:g}" if f["value"] is not None else "") + (f"@{f['t']:g}" if f["t"] is not None else "")
@@ -176,9 +176,9 @@ def run_distributed(spec, out_dir: Path, pacing: str = "lockstep", faults: list[
     steal0 = host_steal_s()
     try:
         procs["rig"] = _spawn(["rig", *common, "--port", str(p_rig), "--dcu", f"{host}:{p_dcu}", "--scu", f"{host}:{p_status}",
-                               "--record", str(units_dir / "rig.arrows"), "--final", str(units_dir / "rig.json"),
+                               "--scu-sample", f"{host}:{p_scu_sample}", "--record", str(units_dir / "rig.arrows"), "--final", str(units_dir / "rig.json"),
                                "--publish-port", str(pub_rig), *fault_args], units_dir / "rig.log")
-        procs["scu"] = _spawn(["scu", *common, "--port", str(p_scu), "--status-port", str(p_status), "--rig", f"{host}:{p_rig}",
+        procs["scu"] = _spawn(["scu", *common, "--port", str(p_scu), "--status-port", str(p_status), "--sample-port", str(p_scu_sample), "--rig", f"{host}:{p_rig}",
                                "--record", str(units_dir / "scu.arrows"), "--final", str(units_dir / "scu.json"),
                                "--publish-port", str(pub_scu), *fault_args], units_dir / "scu.log")
         procs["dcu"] = _spawn(["dcu", *common, "--port", str(p_dcu), "--scu", f"{host}:{p_scu}",
@@ -326,12 +326,12 @@ def merge_rows(m: Model, dcu, scu, rig) -> np.ndarray:
 def _platform_check(m: Model, rig) -> dict:
     """The platform's safety figures of a run from the rig's rows.
 
-    ``within_stroke``: every applied leg command inside the command stroke (the limiter's
-    guarantee) and every actual leg strictly inside the mechanical end stops, which lie
-    ``servo.end_stop_*`` beyond it. The servo follows its command with overshoot, so an actual
-    leg may pass the command stroke by a little while its command sits on the stroke's end; that
-    excursion is what the margin to the end stops is for, and it is reported
-    (``leg_beyond_stroke_m``, 0 if none) rather than judged unsafe.
+    ``within_stroke``: every applied leg command inside the soft stroke (the limiter's
+    guarantee: ``stroke_margin`` inside [length_min, length_max]) and every actual leg strictly
+    inside the mechanical end stops, which lie ``servo.end_stop_*`` beyond the stroke. The servo
+    follows its command with overshoot; the soft stroke's margin is its bound
+    (docs/platform.md), so an actual leg stays inside the hard stroke [length_min, length_max]
+    (``legs_within_hard_stroke``; how far one passed it: ``leg_beyond_stroke_m``, 0 if none).
     """
     plat = platform_of(m)
     lim = plat.limits
@@ -341,7 +341,7 @@ def _platform_check(m: Model, rig) -> dict:
     legs = np.stack([rig[f"leg_act_{i}"] for i in range(6)], axis=1)
     rates = np.stack([rig[f"legdot_act_{i}"] for i in range(6)], axis=1)
     cmds = np.stack([rig[f"leg_cmd_applied_{i}"] for i in range(6)], axis=1)
-    cmds_ok = bool(cmds.min() >= lim.length_min - 1e-9 and cmds.max() <= lim.length_max + 1e-9)
+    cmds_ok = bool(cmds.min() >= lim.soft_length_min - 1e-9 and cmds.max() <= lim.soft_length_max + 1e-9)
     legs_ok = bool(legs.min() > servo.end_stop_min and legs.max() < servo.end_stop_max)
     beyond = max(0.0, float(lim.length_min - legs.min()), float(legs.max() - lim.length_max))
     return {
@@ -353,16 +353,25 @@ def _platform_check(m: Model, rig) -> dict:
         "leg_speed_max_m_s": float(np.abs(rates).max()),
         "stroke_min_m": float(lim.length_min),
         "stroke_max_m": float(lim.length_max),
+        "stroke_margin_m": float(lim.stroke_margin),
         "end_stop_min_m": float(servo.end_stop_min),
         "end_stop_max_m": float(servo.end_stop_max),
         "speed_limit_m_s": float(lim.speed_max),
         "commands_within_stroke": cmds_ok,
         "legs_within_end_stops": legs_ok,
         "leg_beyond_stroke_m": beyond,
+        "legs_within_hard_stroke": beyond == 0.0,
         "within_stroke": cmds_ok and legs_ok,
         "final_legs_m": [float(v) for v in legs[-1]],
         "home_legs_m": [float(v) for v in plat.home_legs],
     }
+
+
+def _platform_at_rest(rig, rest_speed: float = 1e-3) -> bool:
+    """True if every actual leg rate of the rig's last row is within ``rest_speed`` (m/s)."""
+    if rig is None or len(rig["k"]) == 0:
+        return False
+    return all(abs(float(rig[f"legdot_act_{i}"][-1])) <= rest_speed for i in range(6))
 
 
 def merge_run(m: Model, out_dir: Path, pacing: str, faults: list[dict], codes: dict, killed, wall: float,
@@ -388,7 +397,8 @@ def merge_run(m: Model, out_dir: Path, pacing: str, faults: list[dict], codes: d
     md = np.array(rig_f["md"]) if rig_f else m.md0.copy()
     dst = np.array(dcu_f["dst"]) if dcu_f else make_data(m).dst
     res = RunResult(m, cols, data, steps, code, end_reason(code, kind.end_reasons), wall,
-                    {"md": md, "x": None, "dst": dst, "e_loop": float(dcu_end.get("e_loop", 0.0))})
+                    {"md": md, "x": None, "dst": dst, "e_loop": float(dcu_end.get("e_loop", 0.0)),
+                     "runaway": dcu_end.get("runaway")})
     summary = summarize(res)
     summary["loop"] = "distributed"
     summary["hil"] = hil_loop.hil_summary(res)
@@ -413,6 +423,11 @@ def merge_run(m: Model, out_dir: Path, pacing: str, faults: list[dict], codes: d
         v.setdefault("received", 0)
     t_fault = all_faults[0]["t"] if all_faults else None
     t_park = scu_end.get("t_park")
+    t_stop = scu_end.get("t_detect")
+    stop = dict((scu_f or {}).get("safe_stop") or {})
+    rig_code = int(((rig_f or {}).get("end") or {}).get("code", 0))
+    mech_ok = rig_code != END_OUT_OF_STROKE
+    rest = _platform_at_rest(rig)
     summary["distributed"] = {
         "pacing": pacing,
         "faults_injected": faults,
@@ -428,8 +443,15 @@ def merge_run(m: Model, out_dir: Path, pacing: str, faults: list[dict], codes: d
         "platform_states": (rig_f or {}).get("states"),
         "platform_final_state": (rig_f or {}).get("final_state"),
         "platform_fault_bits": (rig_f or {}).get("fault_names"),
-        "safe_stop": {"t_first_fault_s": t_fault, "t_parking_s": t_park, "settled": scu_end.get("settled", False),
-                      "latency_s": (t_park - t_fault) if (t_park is not None and t_fault is not None) else None},
+        "safe_stop": {"t_first_fault_s": t_fault, "t_stop_s": t_stop, "t_parking_s": t_park,
+                      "action": stop.get("action", "none"), "description": stop.get("description"),
+                      "states": stop.get("states", []), "contact_seen": stop.get("contact_seen"),
+                      "unloaded": stop.get("unloaded"), "wrench_at_fault": stop.get("wrench_at_fault"),
+                      "wrench_last": stop.get("wrench_last"), "held_because": stop.get("held_because"),
+                      "settled": bool(scu_end.get("settled", False)) and rest,
+                      "commands_settled": bool(scu_end.get("settled", False)), "platform_at_rest": rest,
+                      "mechanism_within_stroke": mech_ok,
+                      "latency_s": (t_stop - t_fault) if (t_stop is not None and t_fault is not None) else None},
     }
     summary["faults"] = all_faults
     summary["alarms"] = alarms
@@ -439,8 +461,14 @@ def merge_run(m: Model, out_dir: Path, pacing: str, faults: list[dict], codes: d
             failure = ("unsafe: a leg command left the stroke" if not plat.get("commands_within_stroke", False)
                        else "unsafe: a leg reached its end stop")
             verdict = "unsafe"
-        elif t_park is not None:
-            verdict = f"safe stop: {all_faults[0]['source']}: {all_faults[0]['reason']} at t = {all_faults[0]['t']:.3f} s; parked"
+        elif not mech_ok:
+            failure = "unsafe: the mechanism's buffer left its stroke during the safe stop"
+            verdict = "unsafe"
+        elif t_stop is not None:
+            what = stop.get("description") or "parked"
+            if not rest:
+                what += "; the platform was still moving at the end"
+            verdict = f"safe stop: {all_faults[0]['source']}: {all_faults[0]['reason']} at t = {all_faults[0]['t']:.3f} s; {what}"
             failure = f"stopped on a fault: {all_faults[0]['source']}: {all_faults[0]['reason']}"
         else:
             verdict = f"fault: {all_faults[0]['source']}: {all_faults[0]['reason']} at t = {all_faults[0]['t']:.3f} s"
