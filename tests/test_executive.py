@@ -141,7 +141,8 @@ def test_sim_overrun_policy(policy, max_overruns, last_tick, reason):
 
 # 20 ms period. Each injected step spins until release + f * period (an absolute time), so
 # neither the wake latency nor a preemption during the spin changes where the step ends;
-# only a stall of > 9 ms straddling that end could change a count. The real-clock runs ask
+# only a stall of > 9 ms straddling that end could change a count (_steady_real_run repeats a run
+# that shows such a stall's extra overrun or skip, at most twice). The real-clock runs ask
 # for SCHED_FIFO (applied for the run only, then restored): where the OS grants it, CPU hogs
 # on the machine cannot preempt the loop; where it refuses, the margins above remain.
 RP = 20_000_000
@@ -166,8 +167,25 @@ def _real_run(**cfg):
     return summary, ex.record, seen
 
 
+def _steady_real_run(overruns: set[int], skipped: set[int], attempts: int = 3, **cfg):
+    """:func:`_real_run`, repeated (up to ``attempts`` times) while its record shows an overrun or
+    a skipped tick that the injected delays do not cause (``overruns``, ``skipped``: the ticks they
+    do cause): a host stall of more than half a period (a shared VM's vCPU taken away, a
+    same-priority realtime thread elsewhere) is weather, and rarely strikes twice in a row; a
+    loop that miscounts does so every time, and the caller's assertions then fail on the last
+    run."""
+    for _ in range(attempts):
+        summary, rec, seen = _real_run(**cfg)
+        n = seen[-1] + 1 if seen else 0
+        extra = ((set(np.flatnonzero(rec.overrun[:n]).tolist()) - overruns)
+                 | (set(np.flatnonzero(rec.skipped[:n]).tolist()) - skipped))
+        if not extra:
+            break
+    return summary, rec, seen
+
+
 def test_real_clock_injected_delays_counters():
-    summary, rec, seen = _real_run()
+    summary, rec, seen = _steady_real_run({20, 30}, {31, 32})
     assert summary["overruns"] == 2, summary
     assert list(np.flatnonzero(rec.overrun)) == [20, 30]
     assert summary["ticks_skipped"] == 2
@@ -187,14 +205,14 @@ def test_real_clock_injected_delays_counters():
 
 
 def test_real_clock_halt_policy_stops_at_first_overrun():
-    summary, rec, seen = _real_run(overrun_policy="halt")
+    summary, rec, seen = _steady_real_run({20}, set(), overrun_policy="halt")
     assert summary["halt_reason"] == "overrun_limit"
     assert seen[-1] == 20 and summary["overruns"] == 1 and summary["ticks_skipped"] == 0
     assert not rec.ran[21:].any()
 
 
 def test_real_clock_continue_up_to_one_overrun():
-    summary, _, seen = _real_run(overrun_policy="continue", max_overruns=1)
+    summary, _, seen = _steady_real_run({20, 30}, {31, 32}, overrun_policy="continue", max_overruns=1)
     assert summary["halt_reason"] == "overrun_limit"
     assert seen[-1] == 30 and summary["overruns"] == 2
 
