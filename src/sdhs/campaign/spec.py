@@ -51,6 +51,13 @@ class Linspace(Strict):
     linspace: tuple[float, float, Annotated[int, Field(ge=1, le=100000)]]
 
 
+def _low_below_high(self):
+    """A form's [low, high] must be a range: high > low."""
+    if not self.high > self.low:
+        raise ValueError(f"high: must be > low (got low {self.low}, high {self.high})")
+    return self
+
+
 class Uniform(Strict):
     """Monte Carlo: uniform on [low, high]."""
 
@@ -58,11 +65,7 @@ class Uniform(Strict):
     low: float
     high: float
 
-    @model_validator(mode="after")
-    def _range(self):
-        if not self.high > self.low:
-            raise ValueError(f"high: must be > low (got low {self.low}, high {self.high})")
-        return self
+    _range = model_validator(mode="after")(_low_below_high)
 
 
 class Normal(Strict):
@@ -82,11 +85,7 @@ class TruncNormal(Strict):
     low: float
     high: float
 
-    @model_validator(mode="after")
-    def _range(self):
-        if not self.high > self.low:
-            raise ValueError(f"high: must be > low (got low {self.low}, high {self.high})")
-        return self
+    _range = model_validator(mode="after")(_low_below_high)
 
 
 class Range(Strict):
@@ -95,11 +94,7 @@ class Range(Strict):
     low: float
     high: float
 
-    @model_validator(mode="after")
-    def _range(self):
-        if not self.high > self.low:
-            raise ValueError(f"high: must be > low (got low {self.low}, high {self.high})")
-        return self
+    _range = model_validator(mode="after")(_low_below_high)
 
 
 _KINDS = {"values": Values, "linspace": Linspace, "uniform": Uniform, "normal": Normal, "truncnorm": TruncNormal,

@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import Field, field_validator
 
-from sdhs.config.types import NonNegFloat, PosFloat, Strict
+from sdhs.config.types import NonNegFloat, PosFloat, Strict, number_or_word
 
 
 class CompensationSpec(Strict):
@@ -76,16 +76,7 @@ class LimitsSpec(Strict):
     @field_validator("energy_J", mode="before")
     @classmethod
     def _energy(cls, v):
-        if v is None or v == "auto":
-            return v
-        if isinstance(v, str):  # YAML reads 1e3 as a string
-            try:
-                v = float(v)
-            except ValueError:
-                pass
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (v > 0.0 and v < float("inf")):
-            raise ValueError("must be a number > 0 (J), auto or null")
-        return float(v)
+        return number_or_word(v, (None, "auto"), lambda x: x > 0.0, "a number > 0 (J), auto or null")
 
 
 class HilSpec(Strict):

@@ -13,7 +13,7 @@ from typing import Annotated, Literal, Union
 
 from pydantic import Field, field_validator, model_validator
 
-from sdhs.config.types import NonNegFloat, PosFloat, Strict, Vec3
+from sdhs.config.types import NonNegFloat, PosFloat, Strict, Vec3, number_or_word
 from sdhs.platform import model as stewart_model
 
 Points6 = Annotated[list[Vec3], Field(min_length=6, max_length=6)]
@@ -63,16 +63,7 @@ class PlatformLimitsSpec(Strict):
     @field_validator("stroke_margin", mode="before")
     @classmethod
     def _margin(cls, v):
-        if v == "auto":
-            return v
-        if isinstance(v, str):  # YAML reads 1e3 as a string
-            try:
-                v = float(v)
-            except ValueError:
-                pass
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (v >= 0.0 and v < float("inf")):
-            raise ValueError("must be a length >= 0 (m) or auto")
-        return float(v)
+        return number_or_word(v, ("auto",), lambda x: x >= 0.0, "a length >= 0 (m) or auto")
 
     @model_validator(mode="after")
     def _check_range(self):
