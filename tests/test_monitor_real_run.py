@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hil_runs import skip_if_host_stalled
 from test_monitor_browser import ARTIFACTS, CHROMIUM, PageLog, _js, browser  # noqa: F401  (fixture)
 
 PY = sys.executable
@@ -97,8 +98,16 @@ def test_live_page_of_a_real_run_shows_its_rows_and_its_fault(browser, tmp_path)
         page.wait_for_function(f"() => sdhsMonitor.updates >= {a[0] + 5} && sdhsMonitor.values.t > {a[2]!r}", timeout=30_000)
         b = _js(page, "[sdhsMonitor.updates, performance.now(), sdhsMonitor.values.t]")
         print(f"page: {(b[0] - a[0]) / ((b[1] - a[1]) / 1000.0):.1f} updates/s")
-        # the injected fault reaches the fault log and the banner
-        page.wait_for_function("() => sdhsMonitor.faults.some(f => f.reason.includes('NaN sample'))", timeout=30_000)
+        # the injected fault reaches the fault log and the banner; a loaded host that stalls a
+        # unit past its watchdog before 4 s stops the run safely first (a skip, counted)
+        try:
+            page.wait_for_function("() => sdhsMonitor.faults.some(f => f.reason.includes('NaN sample'))", timeout=30_000)
+        except Exception:
+            shown = _js(page, "sdhsMonitor.faults")
+            _finish(p)
+            summary = json.loads((out / "summary.json").read_text())
+            skip_if_host_stalled(summary, 4.0)
+            raise AssertionError(f"no NaN-sample fault on the page; page: {shown}; summary: {summary['faults']}")
         # the latest fault is the banner (the SCU's parking follows the DCU's detection)
         page.wait_for_function("() => document.getElementById('fault-banner').innerText.startsWith('FAULT at t = ')")
         log_text = page.locator("#faults").inner_text()
