@@ -263,3 +263,42 @@ def test_overshoot_bound_is_reached_by_the_worst_rate_limited_command():
         c = 1.0 + np.cumsum(v) * sp.dt
         out, _ = _run(sp, np.repeat(c[:, None], 6, axis=1), 1.0)
         assert (out[:, 0] - c.max()).max() <= bound and (c.min() - out[:, 0]).max() <= bound
+
+
+def test_speed_bound_is_reached_by_the_worst_staircase_and_never_passed():
+    """Held commands stepping by at most V dt per step: the staircase whose every step has the sign
+    of the impulse response at the aimed-at time drives the leg at the bound (the sum of |h| at the
+    steps), random ones stay below it; it tends to V (1 + r) / (1 - r) as dt -> 0."""
+    zeta, speed = 0.7, 0.5
+    sp = servo_params(15.0, zeta, 2.0, 5.0, 0.0, 10.0)
+    wn = sp.natural_frequency
+    r = math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2))
+    bound = servo.speed_bound(wn, zeta, speed, sp.dt)
+    assert servo.speed_bound(wn, zeta, speed, 1e-6) == pytest.approx(speed * (1 + r) / (1 - r), rel=1e-6)
+    assert speed * (1 + r) / (1 - r) < bound < sp.speed_max == 5.0
+    assert sp.speed_bound(speed) == bound and sp.speed_bound(50.0) == sp.speed_max  # the valve caps it
+
+    def v_of(cmds):
+        st = sp.new_state(np.full(6, 1.0))
+        v = np.empty(cmds.shape[0])
+        one = np.empty(6)
+        for k in range(cmds.shape[0]):
+            servo.servo_step(sp.servo_p, st, np.ascontiguousarray(cmds[k]), one)
+            v[k] = st[1 + 6]
+        return v
+
+    n, k_peak = 1500, 1200
+    wd = wn * math.sqrt(1 - zeta**2)
+    best = 0.0
+    for phase in np.linspace(0.0, 1.0, 9)[:-1]:  # where between two steps the peak falls
+        age = (k_peak - np.arange(n) + phase) * sp.dt - sp.delay_s  # how long each step has acted at the peak
+        h = np.where(age > 0, np.exp(-zeta * wn * age) * np.sin(wd * age), 0.0)
+        c = 1.0 + np.cumsum(np.sign(h) * speed * sp.dt)
+        v = v_of(np.repeat(c[:, None], 6, axis=1))
+        best = max(best, np.abs(v).max())
+    assert best <= bound * (1 + 1e-9) and best >= 0.99 * bound, (best, bound)
+    rng = np.random.default_rng(7)
+    for _ in range(10):
+        steps = np.clip(np.cumsum(rng.normal(0, 0.3, n)), -1, 1) * speed * sp.dt
+        c = 1.0 + np.cumsum(steps)
+        assert np.abs(v_of(np.repeat(c[:, None], 6, axis=1))).max() <= bound * (1 + 1e-9)

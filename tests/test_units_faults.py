@@ -33,8 +33,14 @@ def _limits_ok(summary):
     assert plat["stroke_margin_m"] > 0 and plat["leg_cmd_max_m"] <= plat["stroke_max_m"] - plat["stroke_margin_m"] + 1e-12, plat
     assert plat["legs_within_hard_stroke"] and plat["leg_beyond_stroke_m"] == 0.0, plat
     assert plat["leg_max_m"] < plat["stroke_max_m"] < plat["end_stop_max_m"] and plat["leg_min_m"] > plat["stroke_min_m"], plat
-    # the servo follows limited commands: the actual leg speed stays near the command limit
-    assert plat["leg_speed_max_m_s"] <= 1.1 * plat["speed_limit_m_s"], plat
+    # the servo follows limited commands: the actual leg speed stays within the linear servo's bound
+    # for commands held one tick each (docs/platform.md); a rig that held a command over a missing
+    # period, or caught up ticks a host stall skipped, applied one over several ticks, and then
+    # only the valve's limit holds
+    dist = summary["distributed"]
+    held = (dist["timing"]["rig"].get("ticks_skipped", 0), dist["links"]["command_scu_to_rig"].get("watchdog_max_missing_periods", 0))
+    bound = plat["leg_speed_bound_m_s"] if held == (0, 0) else plat["servo_speed_max_m_s"]
+    assert plat["leg_speed_max_m_s"] <= bound * (1 + 1e-9), (held, plat)
 
 
 def _safe_stop(summary, t_fault, max_latency_s=0.05):

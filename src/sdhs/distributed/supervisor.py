@@ -357,6 +357,10 @@ def _platform_check(m: Model, rig) -> dict:
         "end_stop_min_m": float(servo.end_stop_min),
         "end_stop_max_m": float(servo.end_stop_max),
         "speed_limit_m_s": float(lim.speed_max),
+        # the servo's speed for commands within the limit, held one tick each (a rig that caught
+        # up skipped ticks applied one command over several: faster, up to the valve's limit)
+        "leg_speed_bound_m_s": servo.speed_bound(float(lim.speed_max)),
+        "servo_speed_max_m_s": float(servo.speed_max),
         "commands_within_stroke": cmds_ok,
         "legs_within_end_stops": legs_ok,
         "leg_beyond_stroke_m": beyond,

@@ -36,10 +36,17 @@ s_ramp = V (L_1 - L_2 + ...) = V L_1 / (1 + r), so the bound is
 
     s_max = s_ramp (1 + r) / (1 - r)                              (:func:`overshoot_bound`)
 
-(1.096 s_ramp at zeta = 0.7: 0.589 mm at 0.5 m/s). The delay only shifts the response; the
-speed of the response stays below V (1 + r) / (1 - r), so when that is below the valve's
-``speed_max`` the servo never saturates and the bound holds for the model exactly (the commands'
-own acceleration limit only lowers the overshoot).
+(1.096 s_ramp at zeta = 0.7: 0.589 mm at 0.5 m/s). The delay only shifts the response.
+
+Speed: the held commands are a staircase, steps of at most V dt once per step (the limiter's
+and the rig's check), and x' = sum_k a_k h(t - t_k) with h the impulse response, so
+
+    |x'| <= V dt max_tau sum_k |h(tau + k dt)|                     (:func:`speed_bound`)
+
+which tends to V int |h| = V (1 + r) / (1 - r) as dt -> 0 (0.548 m/s for the paper servo at
+0.5 m/s) and is 0.567 m/s at dt = 1 ms. When it is below the valve's ``speed_max`` the servo
+never saturates and the overshoot bound holds for the model exactly (the commands' own
+acceleration limit only lowers both).
 
 Flat arrays: parameters ``servo_p``, layout :data:`SERVO_PARAMS`, built by :func:`servo_params`;
 state (length :func:`servo_state_size`), layout :data:`SERVO_STATE` followed by the ring
@@ -152,6 +159,11 @@ class ServoParams:
         (:func:`overshoot_bound`)."""
         return overshoot_bound(self.natural_frequency, self.damping_ratio, speed)
 
+    def speed_bound(self, speed: float) -> float:
+        """The largest leg speed (m/s) following held commands within ``speed`` (m/s), at most the
+        valve's ``speed_max`` (:func:`speed_bound`)."""
+        return min(speed_bound(self.natural_frequency, self.damping_ratio, speed, self.dt), self.speed_max)
+
     def frequency_response(self, f_hz) -> np.ndarray:
         """Continuous-time X/C(j 2 pi f) of one leg: second order times the modelled delay."""
         return servo_frequency_response(self.servo_p, f_hz)
@@ -180,6 +192,22 @@ def overshoot_bound(natural_frequency: float, damping_ratio: float, speed: float
         return 0.0
     r = math.exp(-z * math.pi / math.sqrt(1.0 - z * z))
     return ramp_stop_overshoot(natural_frequency, z, speed) * (1.0 + r) / (1.0 - r)
+
+
+def speed_bound(natural_frequency: float, damping_ratio: float, speed: float, dt: float) -> float:
+    """The largest leg speed (m/s) of the linear servo following held commands that step by at most
+    ``speed * dt`` once per step ``dt`` (module doc): V dt max over the phase tau of sum_k |h(tau + k dt)|."""
+    wn, z = natural_frequency, damping_ratio
+    t = np.arange(0.0, 60.0 / (min(z, 1.0) * wn) + dt, dt)[None, :] + np.linspace(0.0, dt, 257)[:-1, None]
+    if z < 1.0:
+        b = math.sqrt(1.0 - z * z)
+        h = wn / b * np.exp(-z * wn * t) * np.sin(b * wn * t)
+    elif z == 1.0:
+        h = wn * wn * t * np.exp(-wn * t)
+    else:
+        g = math.sqrt(z * z - 1.0)
+        h = wn / (2.0 * g) * (np.exp(-(z - g) * wn * t) - np.exp(-(z + g) * wn * t))
+    return float(speed * dt * np.abs(h).sum(axis=1).max())
 
 
 def soft_stroke_margin(bandwidth_hz: float, damping_ratio: float, servo_speed_max: float, speed_max: float) -> float:
