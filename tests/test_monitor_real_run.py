@@ -23,7 +23,7 @@ from hil_runs import skip_if_host_stalled
 from test_monitor_browser import ARTIFACTS, CHROMIUM, PageLog, _js, browser  # noqa: F401  (fixture)
 
 PY = sys.executable
-SHORT = ["--set", "hil.approach_time=0.8", "--set", "hil.cruise_time=0.2", "--pacing", "realtime"]
+SHORT = ["--set", "hil.approach_time=0.8", "--set", "hil.cruise_time=0.2", "--pacing", "realtime", "--no-report"]
 DT = 1e-3
 
 pytestmark = [

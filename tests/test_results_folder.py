@@ -31,6 +31,11 @@ def test_an_earlier_results_folder_is_replaced_whole(tmp_path, capsys):
     assert not (out / "figures" / "stale.png").exists() and not (out / "compare").exists()
     assert {p.name for p in out.iterdir()} == {"figures", "report.html", "scenario.yaml", "summary.json", "telemetry.parquet"}
     assert _siblings(out) == []
+    # --no-report: the same folder without the figures and the report, which `sdhs report` draws later
+    assert main(["run", "free-flight-example", "--out", str(out), *SHORT, "--no-report"]) == 0
+    assert {p.name for p in out.iterdir()} == {"scenario.yaml", "summary.json", "telemetry.parquet"}
+    assert main(["report", str(out)]) == 0
+    assert (out / "report.html").is_file() and (out / "figures" / "fig7.png").is_file()
 
 
 def test_a_folder_of_other_files_is_refused_unless_force(tmp_path, capsys):

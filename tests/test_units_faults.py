@@ -15,7 +15,7 @@ from hil_runs import skip_if_host_stalled
 pytestmark = [pytest.mark.realtime, pytest.mark.slow]
 
 PY = sys.executable
-SHORT = ["--set", "hil.approach_time=0.8", "--set", "hil.cruise_time=0.2", "--pacing", "realtime"]
+SHORT = ["--set", "hil.approach_time=0.8", "--set", "hil.cruise_time=0.2", "--pacing", "realtime", "--no-report"]
 RUN_TIMEOUT_S = 600
 
 

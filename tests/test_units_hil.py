@@ -40,7 +40,7 @@ def lockstep_run(tmp_path_factory):
 @pytest.fixture(scope="module")
 def realtime_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("realtime")
-    p, summary = _hil(out, "--pacing", "realtime", "--duration", "1.2")
+    p, summary = _hil(out, "--pacing", "realtime", "--duration", "1.2", "--no-report")
     return out, p, summary
 
 
@@ -85,6 +85,8 @@ def test_realtime_completes_with_statistics(realtime_run, lockstep_run):
     from sdhs.telemetry.parquet import read_telemetry
 
     out, p, summary = realtime_run
+    # --no-report: the results folder without figures/ and report.html (`sdhs report` draws them)
+    assert not (out / "figures").exists() and not (out / "report.html").exists() and (out / "telemetry.parquet").is_file()
     dist = summary["distributed"]
     assert dist["pacing"] == "realtime"
     assert set(dist["overruns"]) == {"dcu", "scu", "rig"} and all(isinstance(v, int) for v in dist["overruns"].values())
@@ -105,7 +107,7 @@ def test_realtime_completes_with_statistics(realtime_run, lockstep_run):
 def test_realtime_paper_run_captures_and_completes(tmp_path):
     """The paper's docking through the three processes at 1 kHz (short approach): touch, capture,
     cushioning, retraction, aligned; no fault, the platform inside its limits."""
-    p, s = _hil(tmp_path, "--pacing", "realtime", "--duration", "8.0")
+    p, s = _hil(tmp_path, "--pacing", "realtime", "--duration", "8.0", "--no-report")
     m = s["mechanism"]
     dist = s["distributed"]
     assert dist["platform"]["within_stroke"]
@@ -135,7 +137,7 @@ def test_lockstep_runaway_stops_safely_where_the_in_process_loop_stops(tmp_path)
     from sdhs.model import build_model
     from sdhs.telemetry.parquet import read_telemetry
 
-    p, s = _hil(tmp_path, "--duration", "2.5", "--set", "hil.limits.compression_N=300", "--set", "run.require_capture=false",
+    p, s = _hil(tmp_path, "--duration", "2.5", "--no-report", "--set", "hil.limits.compression_N=300", "--set", "run.require_capture=false",
                 "--set", "mechanism.retraction.enabled=false")
     assert p.returncode == 1, p.stderr.decode()[-2000:]
     ra = s["hil"]["runaway"]

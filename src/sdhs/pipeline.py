@@ -58,10 +58,11 @@ class _Progress:
             self.bar.stop()
 
 
-def execute(spec: Scenario, out_dir: Path, t_start: float | None = None, quiet: bool = False) -> Outcome:
+def execute(spec: Scenario, out_dir: Path, t_start: float | None = None, quiet: bool = False,
+            report: bool = True) -> Outcome:
     """Build the Model of a validated scenario, run its loop (``run.loop``), write the results
-    folder (sdhs.telemetry.results) and its report; ``t_start``: the process's start (for the
-    summary's start-up time). The folder is written beside ``out_dir`` and moved there when
+    folder (sdhs.telemetry.results) and, with ``report``, its report (figures/, report.html);
+    ``t_start``: the process's start (for the summary's start-up time). The folder is written beside ``out_dir`` and moved there when
     complete, replacing an earlier one whole; an interrupted call leaves ``out_dir`` as it was."""
     hil = spec.run.loop == "hil"
     m = build_model(spec)
@@ -84,7 +85,8 @@ def execute(spec: Scenario, out_dir: Path, t_start: float | None = None, quiet: 
         paths = write_results(stage, scenario_yaml(spec), result.columns, result.data, summary,
                               {"scenario": spec.name, "mechanism": spec.mechanism.type})
         try:
-            paths.update(write_report(stage))
+            if report:
+                paths.update(write_report(stage))
         except Exception as e:  # the report never decides a run's outcome
             print(f"warning: report not written ({e})", file=sys.stderr)
     paths = {k: Path(out_dir) / Path(v).relative_to(stage) for k, v in paths.items()}

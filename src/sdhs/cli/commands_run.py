@@ -46,6 +46,7 @@ def run(
     loop: Optional[str] = typer.Option(None, "--loop", metavar="ideal|hil", help="how to close the loop (overrides run.loop)"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="print only the results folder"),
     force: bool = typer.Option(False, "--force", help="replace --out even if it is a non-empty folder that is not an sdhs results folder"),
+    report: bool = typer.Option(True, "--report/--no-report", help="draw figures/ and report.html (--no-report: not now; `sdhs report DIR` draws them later)"),
 ) -> None:
     """Run a scenario and write the results folder (scenario.yaml, telemetry.parquet, summary.json, ...).
 
@@ -68,7 +69,7 @@ def run(
     check_out_dir(out_dir, force=force)
     try:
         with compile_notice(f"`sdhs run` with the {spec.run.loop} loop", "75 s" if spec.run.loop == "hil" else "35 s"):
-            result = execute(spec, out_dir, t_start=_T_IMPORT, quiet=quiet)
+            result = execute(spec, out_dir, t_start=_T_IMPORT, quiet=quiet, report=report)
     except ModelError as e:
         raise BadInput(str(e)) from None
     except KeyboardInterrupt:

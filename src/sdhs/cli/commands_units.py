@@ -192,6 +192,7 @@ def hil_cmd(
     host: str = typer.Option("127.0.0.1", "--host", help="address of every unit"),
     rt_priority: int = typer.Option(80, "--rt-priority", metavar="N", help="realtime pacing: the units' SCHED_FIFO priority 1..99, with CPU wake-up latency 0 (/dev/cpu_dma_latency) and memory locked (mlockall) (0: none of them); what the OS refuses is reported in summary.json"),
     force: bool = typer.Option(False, "--force", help="replace --out even if it is a non-empty folder that is not an sdhs results folder"),
+    report: bool = typer.Option(True, "--report/--no-report", help="draw figures/ and report.html (--no-report: not now; `sdhs report DIR` draws them later)"),
 ) -> None:
     """Distributed HIL: rig, SCU and DCU as processes over UDP; writes the results folder.
 
@@ -231,7 +232,8 @@ def hil_cmd(
             except TimeoutError as e:  # a unit did not start: its log in DIR/units/ says why (kept)
                 not_started = e
             else:
-                write_report(stage)  # figures/ and report.html, as `sdhs run` writes them
+                if report:
+                    write_report(stage)  # figures/ and report.html, as `sdhs run` writes them
     except ModelError as e:
         raise BadInput(str(e)) from None
     except KeyboardInterrupt:
