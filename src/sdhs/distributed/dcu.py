@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from sdhs._kernel_cache import freeze_kernels
-from sdhs.distributed.faults import FaultLog, SendFaults
+from sdhs.distributed.faults import DelayLine, FaultLog, SendFaults, Stalls
 from sdhs.distributed.health import UnitHealth
 from sdhs.distributed.links import ArrayDecoder, LinkReceiver, sample_message
 from sdhs.distributed.unit import (
@@ -91,8 +91,9 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
     Receives the rig's samples on ``host:port``, sends the locations to ``scu_addr`` (host, port)
     and publishes its rows on ``publish_port`` (None or 0: any free port). ``pacing``: "lockstep"
     (wait for each tick's sample) or "realtime" (the newest sample; ``rt_priority`` > 0: the OS
-    tuning of :func:`sdhs.distributed.unit.unit_executive`). ``faults``: the location-link faults
-    to inject (packet-loss, outage, duplicate, reorder, corrupt; other kinds are ignored);
+    tuning of :func:`sdhs.distributed.unit.unit_executive`). ``faults``: the faults injected here
+    (the location link's packet-loss, outage, duplicate, reorder, corrupt, delay and jitter, the
+    DCU's stalls; other kinds are ignored);
     ``wait_for_go``: wait for 'go T0' on stdin; ``watchdog_periods``: missing periods that trip
     the sample link's watchdog. Records its rows to ``record_path`` and writes its final report
     (end, executive timing, link statistics, faults) to ``final_path``; how the run ended
@@ -128,6 +129,8 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
     buf = bytearray(packets.LOCATION.size)
     buf_u8 = np.frombuffer(buf, dtype=np.uint8)
     inject = SendFaults([f for f in faults if f["kind"] in ("packet-loss", "outage", "duplicate", "reorder", "corrupt")])
+    line = DelayLine("location", faults, packets.LOCATION.size, int(round(dt * 1e9)), sock, seed=23456, log=log)
+    stalls = Stalls(faults, "dcu", dt, log)
     st = {"code": 0, "end": "completed", "steps": 0, "e_loop": 0.0, "active": False, "frozen": False,
           "t_freeze": None, "sent": 0, "t_last_tick": 0.0, "caught_up": 0, "runaway": None}
     t_origin = [0]
@@ -150,21 +153,25 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
 
     def send(k, t, state, flags):
         now = time.monotonic_ns()
+        line.release(now)  # the held-back locations now due (delay, jitter)
         n = wire.pack_location(buf_u8, k, now, t_origin[0], state, flags, d.q, d.twist)
-        copies = 3 if flags & FLAG_DONE else inject.copies(t, buf, n)
+        if flags & FLAG_DONE:  # the end of the run: what is held goes out at once, then the end flag, undelayed
+            line.flush(now)
+            for _ in range(3):
+                try:
+                    sock.sendto(buf, scu_addr)
+                    st["sent"] += 1
+                except OSError:
+                    pass
+            return
+        copies = inject.copies(t, buf, n)
         for _ in range(copies):
-            try:
-                sock.sendto(buf, scu_addr)
-                st["sent"] += 1
-            except OSError:
-                pass
+            line.send(buf, scu_addr, t, now)
+            st["sent"] += 1
         late = inject.released() if copies else None
         if late is not None:  # reorder: the held-back older datagram goes out after this one
-            try:
-                sock.sendto(late, scu_addr)
-                st["sent"] += 1
-            except OSError:
-                pass
+            line.send(late, scu_addr, t, now)
+            st["sent"] += 1
 
     def finish(k, t, code, reason):
         st["code"] = int(code)
@@ -188,6 +195,7 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
         return active
 
     def step(k):
+        stalls.check(k)  # an injected stall: the process blocks here, as on a host stall
         t = k * dt
         code = 0
         got = False
@@ -259,5 +267,6 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
     ex = unit_executive(dt, m.n_steps + 1, lockstep, t0, rt_priority, health)
     summary = run_unit(ex, step, rec, pub)
     write_json(final_path, {"unit": "dcu", "end": st, "executive": executive_summary(summary), "dst": d.dst.tolist(),
-                            "links": {"sample": rx.stats(), "location_injected": inject.stats()}, "faults": log.faults})
+                            "links": {"sample": rx.stats(), "location_injected": {**inject.stats(), **line.stats()}},
+                            "faults": log.faults, "alarms": log.alarms, "stalls": stalls.applied})
     return 0

@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from sdhs._kernel_cache import freeze_kernels
-from sdhs.distributed.faults import FaultLog
+from sdhs.distributed.faults import DelayLine, FaultLog
 from sdhs.distributed.health import UnitHealth
 from sdhs.distributed.links import ArrayDecoder, CommandMessage
 from sdhs.distributed.platform_adapter import PlatformAdapter
@@ -161,8 +161,9 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
     the mechanism's state for its safe stop) and the platform status to ``scu_addr`` (host, port) and
     publishes its rows on ``publish_port`` (None or 0: any free port). ``pacing``: "lockstep" or
     "realtime" (``rt_priority`` > 0: the OS tuning of
-    :func:`sdhs.distributed.unit.unit_executive`). ``faults``: the sensor faults to inject
-    (nan-sample, saturate; other kinds are ignored); ``wait_for_go``: wait for 'go T0' on stdin.
+    :func:`sdhs.distributed.unit.unit_executive`). ``faults``: the faults injected here
+    (the sensor's nan-sample and saturate, the sample link's delay and jitter; other kinds are
+    ignored); ``wait_for_go``: wait for 'go T0' on stdin.
     On a platform fault it parks the legs itself. Records its rows to ``record_path`` and writes
     its final report (discrete mechanism state, end, executive timing, links, faults, alarms,
     end-to-end delays, platform states) to ``final_path``. TimeoutError if ``wait_for_go`` and no
@@ -195,6 +196,9 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
     adapter = PlatformAdapter(sock, scu_addr, sm, lockstep=lockstep)
     out = bind_udp(host, 0)
     packer = packets.FramePacker(SAMPLE_SCHEMA, SOURCE_RIG, NSAMPLE)
+    # the sample link's extra latency (delay, jitter) on the DCU's samples; the SCU's copy is the
+    # safe stop's own measurement and goes out at once
+    line = DelayLine("sample", faults, packer.size, int(round(dt * 1e9)), out, seed=34567, log=log)
     sample = np.zeros(NSAMPLE)
     n_ticks = m.n_steps + EXTRA_TICKS
     rec = StreamRecorder(record_path, cols, meta={"unit": "rig"}, rows=n_ticks)  # one row per tick
@@ -226,6 +230,7 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
                 e2e.applied(k, t, time.monotonic_ns() - drive.t_origin_ns)
         if done:
             st["end"] = adapter.end_reason
+            line.flush()
             ex.request_stop()
             return
         if sm.state == packets.PlatformState.FAULT:
@@ -268,8 +273,11 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
         sample[SM_REL : SM_REL + 12] = d.rws[RWS_REL : RWS_REL + 12]
         now = time.monotonic_ns()
         frame = packer.pack(k, now, now, sample)
+        line.release(now)  # the held-back samples now due (delay, jitter)
+        line.send(frame, dcu_addr, t, now)
+        if code != 0:  # the rig's end code must reach the DCU: what is held goes out now
+            line.flush(now)
         try:
-            out.sendto(frame, dcu_addr)
             if scu_sample_addr is not None:
                 out.sendto(frame, scu_sample_addr)
         except OSError:
@@ -293,7 +301,7 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
     summary = run_unit(ex, step, rec, pub)
     write_json(final_path, {
         "unit": "rig", "md": d.md.tolist(), "aux": d.aux.tolist(), "end": st, "executive": executive_summary(summary),
-        "links": {"command": adapter.rx.stats(), "status_sent": adapter.status_sent},
+        "links": {"command": adapter.rx.stats(), "status_sent": adapter.status_sent, "sample_injected": line.stats()},
         "faults": log.faults, "alarms": log.alarms, "e2e_delay": e2e.summary(), "states": sm.history, "fault_bits": sm.fault_bits,
         "fault_names": packets.FaultBits.describe(sm.fault_bits), "final_state": packets.PlatformState.NAMES[sm.state],
     })

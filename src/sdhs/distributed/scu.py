@@ -20,7 +20,7 @@ import time
 import numpy as np
 
 from sdhs._kernel_cache import freeze_kernels
-from sdhs.distributed.faults import FaultLog
+from sdhs.distributed.faults import FaultLog, Stalls
 from sdhs.distributed.health import UnitHealth
 from sdhs.distributed.links import ArrayDecoder, LinkReceiver, LocationMessage, StatusMessage, sample_message
 from sdhs.distributed.safety import SafeStop
@@ -101,7 +101,7 @@ def run_scu(scenario_path, host: str, port: int, status_port: int, rig_addr, pac
     and the sensor's samples on ``host:sample_port`` (None or 0: any free port, i.e. none), sends the leg commands to ``rig_addr`` (host, port) and publishes its
     rows on ``publish_port`` (None or 0: any free port). ``pacing``: "lockstep" or "realtime"
     (``rt_priority`` > 0: the OS tuning of :func:`sdhs.distributed.unit.unit_executive`).
-    ``faults`` is accepted and unused (the SCU injects none); ``wait_for_go``: wait for 'go T0'
+    ``faults``: the SCU's stalls are injected here (other kinds are ignored); ``wait_for_go``: wait for 'go T0'
     on stdin; ``watchdog_periods``: missing periods that trip the location and status watchdogs.
     Stops safely (:class:`sdhs.distributed.safety.SafeStop`) on a tripped location watchdog, a
     frozen DCU or a platform fault (the last: parks, as the platform itself does). Records
@@ -153,6 +153,7 @@ def run_scu(scenario_path, host: str, port: int, status_port: int, rig_addr, pac
           "t_last_tick": 0.0, "settled": False, "stop": "armed"}
     t_origin = [0]
     have_q = [False]
+    stalls = Stalls(faults, "scu", dt, log)
     warm_scu(m)  # compile (or load) the kernel before 'ready'
     tick = entry_point(scu_tick, m, d, q, tw, tw_prev, True)  # typed once (sdhs.units.entry)
     freeze_kernels()
@@ -245,6 +246,7 @@ def run_scu(scenario_path, host: str, port: int, status_port: int, rig_addr, pac
         return packets.PlatformState.ENGAGED, lflags
 
     def step(k):
+        stalls.check(k)  # an injected stall: the process blocks here, as on a host stall
         t = k * dt
         if lockstep:
             msg = rx.wait_seq(k)
@@ -321,5 +323,6 @@ def run_scu(scenario_path, host: str, port: int, status_port: int, rig_addr, pac
     st["stop"] = stop.state
     write_json(final_path, {"unit": "scu", "end": st, "executive": executive_summary(summary),
                             "safe_stop": stop.summary(st["settled"]),
-                            "links": {"location": rx.stats(), "status": srx.stats(), "sample": wrx.stats()}, "faults": log.faults})
+                            "links": {"location": rx.stats(), "status": srx.stats(), "sample": wrx.stats()}, "faults": log.faults,
+                            "alarms": log.alarms, "stalls": stalls.applied})
     return 0

@@ -31,6 +31,7 @@ import numpy as np
 
 from sdhs.config.loader import scenario_yaml
 from sdhs.distributed.dcu import warm_dcu
+from sdhs.distributed.faults import describe_fault, fault_arg
 from sdhs.distributed.rig import rig_mechanism_columns, warm_rig
 from sdhs.distributed.scu import warm_scu
 from sdhs.distributed.unit import READY_TIMEOUT_S
@@ -167,8 +168,7 @@ def run_distributed(spec, out_dir: Path, pacing: str = "lockstep", faults: list[
     p_rig, p_dcu, p_scu, p_status, pub_dcu, pub_scu, pub_rig, p_scu_sample = ports
     fault_args = []
     for f in faults:
-        text = f["kind"] + (f"={f['value']:g}" if f["value"] is not None else "") + (f"@{f['t']:g}" if f["t"] is not None else "")
-        fault_args += ["--fault", text]
+        fault_args += ["--fault", fault_arg(f)]
     common = ["--scenario", str(scen_path), "--pacing", pacing, "--host", host, "--wait-go", "--rt-priority", str(int(rt_priority))]
     procs = {}
     monitor_proc = None
@@ -413,7 +413,8 @@ def merge_run(m: Model, out_dir: Path, pacing: str, faults: list[dict], codes: d
     plat = _platform_check(m, rig)
     scu_end = (scu_f or {}).get("end", {})
     links = {
-        "sample_rig_to_dcu": {"sent": int((rig_f or {}).get("end", {}).get("ticks", 0)), **((dcu_f or {}).get("links", {}).get("sample", {}))},
+        "sample_rig_to_dcu": {"sent": int((rig_f or {}).get("end", {}).get("ticks", 0)), **((dcu_f or {}).get("links", {}).get("sample", {})),
+                              "injected": (rig_f or {}).get("links", {}).get("sample_injected", {})},
         "location_dcu_to_scu": {"sent": int(dcu_end.get("sent", 0)), **((scu_f or {}).get("links", {}).get("location", {})),
                                 "injected": (dcu_f or {}).get("links", {}).get("location_injected", {})},
         "command_scu_to_rig": {"sent": int(scu_end.get("ticks", 0)), **((rig_f or {}).get("links", {}).get("command", {}))},
@@ -430,7 +431,8 @@ def merge_run(m: Model, out_dir: Path, pacing: str, faults: list[dict], codes: d
     rest = _platform_at_rest(rig)
     summary["distributed"] = {
         "pacing": pacing,
-        "faults_injected": faults,
+        "faults_injected": [dict(f, description=describe_fault(f)) for f in faults],
+        "stalls": [dict(s, unit=name) for name, f in (("dcu", dcu_f), ("scu", scu_f)) for s in (f or {}).get("stalls", [])],
         "exit_codes": codes,
         "wall_time_s": wall,
         "host_steal_s": host_steal,  # CPU time the hypervisor took from this VM during the run (both CPUs)
