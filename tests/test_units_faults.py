@@ -223,3 +223,113 @@ def test_duplicate_and_corrupt_locations_through_capture_keep_the_legs_inside_th
     assert s["verdict"] != "unsafe" and s["distributed"]["safe_stop"]["mechanism_within_stroke"]
     skip_if_host_stalled(s, 10.0)
     assert s["faults"] == [] and s["hil"]["triggered"] and s["verdict"] == "ok", (s["faults"], s["verdict"])
+
+
+# ---- the hazard on purpose: extra latency and stalls (docs/distributed.md, "Fault injection") --
+
+
+def _loads_within_limits(out):
+    """The true interface loads at the sensor (the rig's wrench) stay below ``hil.limits``."""
+    import pyarrow.parquet as pq
+
+    from sdhs.config.loader import load_scenario
+
+    lim = load_scenario(str(out / "scenario.yaml")).hil.limits
+    t = pq.read_table(out / "telemetry.parquet")
+    fx, fy, fz, mx, my, mz = (t.column(c).to_numpy() for c in
+                              ["F_S_S_true_x", "F_S_S_true_y", "F_S_S_true_z", "M_S_S_true_x", "M_S_S_true_y", "M_S_S_true_z"])
+    loads = {"compression_N": -fx, "tension_N": fx, "shear_N": np.hypot(fy, fz), "bending_N_m": np.hypot(my, mz),
+             "torsion_N_m": np.abs(mx)}
+    for name, v in loads.items():
+        assert np.isfinite(v).all() and v.max() < getattr(lim, name), (name, float(v.max()), getattr(lim, name))
+
+
+def _injected_alarms(s):
+    return sorted((a["source"], round(a["t"], 6), a["reason"]) for a in s["alarms"] if a["reason"].startswith("injected: "))
+
+
+def test_delay_jitter_and_a_short_scu_stall_are_applied_logged_and_survived(tmp_path):
+    """10 ms on both links during the approach (the loop's delay 20 ms more), jitter up to 3 ms
+    after capture, a 10 ms stall of the SCU (half its watchdog's time) in the latched mechanism:
+    each takes effect when it should, is logged and counted, and the docking goes on."""
+    p, s = _hil(tmp_path, "--duration", "3", *CAPTURED, "--fault", "delay=10@0.3:0.3", "--fault", "jitter=3@2.3",
+                "--fault", "stall-scu=10@2.6")
+    _limits_ok(s)
+    _loads_within_limits(tmp_path)
+    d = s["distributed"]
+    assert s["verdict"] != "unsafe" and d["safe_stop"]["mechanism_within_stroke"]
+    assert [f["description"] for f in d["faults_injected"]] == [
+        "delay 10 ms on the sample and location links from 0.3 s for 0.3 s",
+        "jitter up to 3 ms on the sample and location links from 2.3 s", "stall of the SCU for 10 ms at 2.6 s"]
+    # in the fault log: an alarm of the unit that applies it, when it takes effect
+    assert _injected_alarms(s) == [
+        ("dcu", 0.3, "injected: delay 10 ms on the location link from 0.3 s for 0.3 s"),
+        ("dcu", 2.3, "injected: jitter up to 3 ms on the location link from 2.3 s"),
+        ("rig", 0.3, "injected: delay 10 ms on the sample link from 0.3 s for 0.3 s"),
+        ("rig", 2.3, "injected: jitter up to 3 ms on the sample link from 2.3 s"),
+        ("scu", 2.6, "injected: stall of the SCU for 10 ms at 2.6 s")]
+    from sdhs.monitor.columns import faults_from_summary
+
+    shown = [f for f in faults_from_summary(s) if f["reason"].startswith("injected: ")]
+    assert len(shown) == 5 and all(f["severity"] == 1 for f in shown)
+    for name in ("sample_rig_to_dcu", "location_dcu_to_scu"):
+        inj = d["links"][name]["injected"]
+        # the window's 300 datagrams and most of the 700 jittered ones were held
+        assert inj["delayed"] >= 800 and inj["delay_overflow"] == 0, (name, inj)
+        assert 10.0 <= inj["delay_max_ms"] < 60.0, (name, inj)  # never less than the delay; a loaded host adds
+    assert d["e2e_delay"]["stats_ns"]["max"] >= 20e6  # both links' 10 ms on the way to the legs
+    (stall,) = d["stalls"]
+    assert stall["unit"] == "scu" and stall["t_s"] == pytest.approx(2.6) and stall["paused_ms"] >= 10.0
+    assert d["timing"]["scu"]["ticks_skipped"] >= 9  # the SCU's executive saw it as a stall
+    skip_if_host_stalled(s, 10.0)
+    # below the watchdogs' 20 periods: no fault, the docking completes
+    assert s["faults"] == [] and s["hil"]["runaway"] is None and s["verdict"] == "ok", (s["faults"], s["verdict"])
+    assert d["links"]["location_dcu_to_scu"]["watchdog_max_missing_periods"] < 20
+
+
+def test_a_dcu_stall_after_capture_trips_the_watchdog_and_the_scu_stops_safely(tmp_path):
+    """The paper's hazard, a DCU scheduling hiccup: 30 ms (the watchdog's 20 periods and more)
+    0.4 s after capture (as stall=30@4 in the full-length run, capture at about 3.58 s)."""
+    p, s = _hil(tmp_path, "--duration", "5", *CAPTURED, "--fault", "stall=30@2.5")
+    _limits_ok(s)
+    _loads_within_limits(tmp_path)
+    assert s["verdict"] != "unsafe"
+    skip_if_host_stalled(s, 2.5)
+    d = s["distributed"]
+    assert _injected_alarms(s) == [("dcu", 2.5, "injected: stall of the DCU for 30 ms at 2.5 s")]
+    (stall,) = d["stalls"]
+    assert stall["unit"] == "dcu" and stall["t_s"] == 2.5 and stall["paused_ms"] >= 30.0
+    # the DCU's executive counts it; its virtual bodies catch up the ticks it missed
+    assert d["timing"]["dcu"]["overruns"] >= 1 and d["timing"]["dcu"]["ticks_skipped"] >= 25
+    assert d["ends"]["dcu"]["caught_up"] >= 25
+    # the SCU's location watchdog trips 20 periods into the stall, as on a host stall
+    f0 = s["faults"][0]
+    assert f0["source"] == "scu" and "location link: no valid location" in f0["reason"] and 2.518 <= f0["t"] <= 2.53, s["faults"]
+    stop = _stop_respects_the_mechanism(s)
+    assert [n for _, n in stop["states"]] == ["holding", "unloading", "retracting", "held"], stop["states"]
+    assert stop["contact_seen"] and stop["unloaded"] and stop["t_parking_s"] is None
+    assert p.returncode == 1
+
+
+def test_a_sample_delay_beyond_the_watchdog_freezes_the_dcu_and_the_scu_unloads_on_its_own_samples(tmp_path):
+    """25 ms more on the rig's samples to the DCU from 0.4 s after capture: the first 25 ms bring
+    none, the DCU's sample watchdog trips and it freezes the bodies; the SCU's copy of the samples
+    is not delayed, so its safe stop still measures the mechanism and unloads it."""
+    p, s = _hil(tmp_path, "--duration", "5", *CAPTURED, "--fault", "delay-sample=25@2.5")
+    _limits_ok(s)
+    _loads_within_limits(tmp_path)
+    assert s["verdict"] != "unsafe"
+    skip_if_host_stalled(s, 2.5)
+    d = s["distributed"]
+    assert _injected_alarms(s) == [("rig", 2.5, "injected: delay 25 ms on the sample link from 2.5 s")]
+    sample, location = d["links"]["sample_rig_to_dcu"], d["links"]["location_dcu_to_scu"]
+    assert sample["injected"]["delayed"] >= 1000 and 25.0 <= sample["injected"]["delay_max_ms"] < 75.0, sample
+    assert sample["stale"] == 0 and sample["watchdog_tripped"], sample  # late, not too old: the gap trips it
+    assert location["injected"]["delayed"] == 0
+    assert d["e2e_delay"]["stats_ns"]["max"] >= 25e6
+    f0 = s["faults"][0]
+    assert f0["source"] == "dcu" and "sensor link: no valid sample" in f0["reason"] and 2.518 <= f0["t"] <= 2.53, s["faults"]
+    assert d["ends"]["dcu"]["frozen"]
+    stop = _stop_respects_the_mechanism(s)
+    assert stop["contact_seen"] and stop["unloaded"] and stop["t_parking_s"] is None, stop
+    assert p.returncode == 1
