@@ -258,6 +258,9 @@ def test_delay_jitter_and_a_short_scu_stall_are_applied_logged_and_survived(tmp_
     _loads_within_limits(tmp_path)
     d = s["distributed"]
     assert s["verdict"] != "unsafe" and d["safe_stop"]["mechanism_within_stroke"]
+    # each fault is below the watchdogs' 20 periods: a watchdog's fault is a host stall, which
+    # stops the run before the faults it shows
+    skip_if_host_stalled(s, 10.0)
     assert [f["description"] for f in d["faults_injected"]] == [
         "delay 10 ms on the sample and location links from 0.3 s for 0.3 s",
         "jitter up to 3 ms on the sample and location links from 2.3 s", "stall of the SCU for 10 ms at 2.6 s"]
@@ -281,8 +284,7 @@ def test_delay_jitter_and_a_short_scu_stall_are_applied_logged_and_survived(tmp_
     (stall,) = d["stalls"]
     assert stall["unit"] == "scu" and stall["t_s"] == pytest.approx(2.6) and stall["paused_ms"] >= 10.0
     assert d["timing"]["scu"]["ticks_skipped"] >= 9  # the SCU's executive saw it as a stall
-    skip_if_host_stalled(s, 10.0)
-    # below the watchdogs' 20 periods: no fault, the docking completes
+    # no fault, the docking completes
     assert s["faults"] == [] and s["hil"]["runaway"] is None and s["verdict"] == "ok", (s["faults"], s["verdict"])
     assert d["links"]["location_dcu_to_scu"]["watchdog_max_missing_periods"] < 20
 
@@ -298,7 +300,7 @@ def test_a_dcu_stall_after_capture_trips_the_watchdog_and_the_scu_stops_safely(t
     d = s["distributed"]
     assert _injected_alarms(s) == [("dcu", 2.5, "injected: stall of the DCU for 30 ms at 2.5 s")]
     (stall,) = d["stalls"]
-    assert stall["unit"] == "dcu" and stall["t_s"] == 2.5 and stall["paused_ms"] >= 30.0
+    assert stall["unit"] == "dcu" and stall["t_s"] == pytest.approx(2.5) and stall["paused_ms"] >= 30.0
     # the DCU's executive counts it; its virtual bodies catch up the ticks it missed
     assert d["timing"]["dcu"]["overruns"] >= 1 and d["timing"]["dcu"]["ticks_skipped"] >= 25
     assert d["ends"]["dcu"]["caught_up"] >= 25
