@@ -296,8 +296,6 @@ class DelayLine:
         base = now + d
         if base < self.tail_ns:
             base = self.tail_ns  # behind a datagram held for a delay: the queue keeps the order
-        if base > now:
-            self.tail_ns = base
         due = base
         for a, b, ns in self.jitters:
             if a <= t < b:
@@ -308,6 +306,8 @@ class DelayLine:
         if not self._free:
             self.overflow += 1
             return
+        if base > now:
+            self.tail_ns = base
         i = self._free.pop()
         n = len(buf)
         self._slots[i][:n] = buf
