@@ -29,9 +29,13 @@ CHROMIUM := /usr/bin/chromium
 $(CHROMIUM):
 	apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y chromium chromium-driver
 
-## the whole test suite
+SERIAL := realtime or browser or timing
+
+## the whole test suite: the tests that time nothing on both cores, then those that do, alone
 test: $(STAMP) $(CHROMIUM)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2 --dist loadfile -m "not ($(SERIAL))"; a=$$?; \
+	$(PY) -m pytest -q -m "$(SERIAL)"; b=$$?; \
+	test $$a -eq 0 -a $$b -eq 0
 
 ## benchmarks (prints ratios against references measured in the same run)
 bench: $(BENCH_STAMP)

@@ -25,6 +25,8 @@ from sdhs.distributed.faults import (
 )
 from sdhs.net import packets
 
+pytestmark = pytest.mark.timing  # wall-clock bounds on loopback: make test runs it in its serial part
+
 PERIOD_NS = 1_000_000
 SIZE = packets.LOCATION.size
 

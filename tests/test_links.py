@@ -18,6 +18,8 @@ from sdhs.net.sequence import SequenceTracker
 from sdhs.telemetry.recorder import StreamRecorder, read_stream_file, stream_to_parquet
 from sdhs.telemetry.stream import Publisher, Subscriber
 
+pytestmark = pytest.mark.timing  # wall-clock bounds on loopback: make test runs it in its serial part
+
 fin = st.floats(-1e6, 1e6, allow_nan=False)
 six = st.tuples(fin, fin, fin, fin, fin, fin)
 u32 = st.integers(0, 2**32 - 1)

@@ -19,6 +19,8 @@ import pytest
 from sdhs.monitor import columns as monitor_columns
 from sdhs.net import packets
 
+pytestmark = pytest.mark.timing  # wall-clock bounds on loopback: make test runs it in its serial part
+
 # ---- synthetic units: deterministic rows, a function of the tick k only ---------------------
 
 DCU_COLUMNS = (

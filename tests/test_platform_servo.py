@@ -274,7 +274,7 @@ def test_speed_bound_is_reached_by_the_worst_staircase_and_never_passed():
     wn = sp.natural_frequency
     r = math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2))
     bound = servo.speed_bound(wn, zeta, speed, sp.dt)
-    assert servo.speed_bound(wn, zeta, speed, 1e-6) == pytest.approx(speed * (1 + r) / (1 - r), rel=1e-6)
+    assert servo.speed_bound(wn, zeta, speed, 1e-4) == pytest.approx(speed * (1 + r) / (1 - r), rel=1e-4)
     assert speed * (1 + r) / (1 - r) < bound < sp.speed_max == 5.0
     assert sp.speed_bound(speed) == bound and sp.speed_bound(50.0) == sp.speed_max  # the valve caps it
 

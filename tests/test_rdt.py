@@ -37,6 +37,8 @@ from sdhs.net.rdt import (
 from sdhs.net.rdt_client import RdtClient
 from sdhs.net.rdt_server import HoldWrench, RdtServer, parse_wrench_arg, serve_hold_wrench
 
+pytestmark = pytest.mark.timing  # wall-clock bounds on loopback: make test runs it in its serial part
+
 u32 = st.integers(0, 2**32 - 1)
 i32 = st.integers(-(2**31), 2**31 - 1)
 commands = st.sampled_from(list(Command))

@@ -19,6 +19,8 @@ import pytest
 from sdhs.net.rdt import RDT_PORT, Calibration
 from sdhs.net.rdt_server import HoldWrench, RdtServer
 
+pytestmark = pytest.mark.timing  # wall-clock bounds on loopback: make test runs it in its serial part
+
 NetFT = pytest.importorskip("NetFT")
 pynetft = pytest.importorskip("pynetft")
 

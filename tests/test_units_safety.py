@@ -14,6 +14,8 @@ from sdhs.distributed.faults import FaultLog, SendFaults, parse_faults
 from sdhs.distributed.links import LinkReceiver
 from sdhs.distributed.safety import PlatformStateMachine
 
+pytestmark = pytest.mark.timing  # wall-clock bounds on loopback: make test runs it in its serial part
+
 S = packets.PlatformState
 
 

@@ -198,7 +198,7 @@ def speed_bound(natural_frequency: float, damping_ratio: float, speed: float, dt
     """The largest leg speed (m/s) of the linear servo following held commands that step by at most
     ``speed * dt`` once per step ``dt`` (module doc): V dt max over the phase tau of sum_k |h(tau + k dt)|."""
     wn, z = natural_frequency, damping_ratio
-    t = np.arange(0.0, 60.0 / (min(z, 1.0) * wn) + dt, dt)[None, :] + np.linspace(0.0, dt, 257)[:-1, None]
+    t = np.arange(0.0, 60.0 / (min(z, 1.0) * wn) + dt, dt)[None, :] + np.linspace(0.0, dt, 129)[:-1, None]
     if z < 1.0:
         b = math.sqrt(1.0 - z * z)
         h = wn / b * np.exp(-z * wn * t) * np.sin(b * wn * t)
