@@ -48,8 +48,9 @@ MOVED = {
 }
 
 #: arrays that grew since 0ff94c5 by blocks appended at their end (every pinned offset unchanged):
-#: their new sizes. The platform limits: stroke_margin (the soft stroke) after dt.
-GROWN = {"sdhs.platform.limits": {"NLIM": 9}}
+#: their new sizes. The platform limits: stroke_margin (the soft stroke) after dt. The HIL row:
+#: the passivity controller's E_pc, alpha_pc, P_pc, F_pc_S_x..z after sensor_flags.
+GROWN = {"sdhs.platform.limits": {"NLIM": 9}, "sdhs.loops.hil": {"NHIL": 41, "NCOL_HIL": 137}}
 
 
 @pytest.mark.parametrize("module", sorted(PINS))

@@ -90,6 +90,12 @@ class HilSpec(Strict):
     approach_time: PosFloat = Field(3.0, description="time the planner takes from home to the initial pose (s)")
     cruise_time: PosFloat = Field(0.5, description="constant-velocity end of the approach (s)")
     compensation: CompensationSpec = CompensationSpec()
+    passivity: Literal["observer", "controller", "off"] = Field(
+        "observer",
+        description="observer: the energy observer E_loop only; controller: the observer and the time-domain passivity "
+        "controller (a damper on the virtual bodies that removes the energy the loop creates, its force at most the "
+        "measured one); off: neither (E_loop not integrated, hil.limits.energy_J not checked) (docs/hil.md)",
+    )
     safe_stop: SafeStopSpec = SafeStopSpec()
     limits: LimitsSpec = LimitsSpec()
     max_e2e_delay_ms: PosFloat | None = Field(

@@ -7,7 +7,9 @@ DCU freezes the virtual bodies (stops integrating) and sends ``dcu_state = 1`` (
 which the SCU stops safely. So does a runaway (:func:`sdhs.units.dcu.runaway_check`: a load of
 the measured wrench or the loop's energy ``E_loop`` beyond ``hil.limits``), checked each tick on
 the values the in-process loop checks in the same tick. It also records the rows of the in-process loop's DCU columns (the
-dynamics' columns, the energy observer ``E_loop``, ``dcu_active``).
+dynamics' columns, the energy observer ``E_loop``, ``dcu_active``) and the passivity
+controller's ``E_pc``, ``alpha_pc``, ``P_pc`` (``hil.passivity``: the same kernels, in the same
+tick, as the in-process loop).
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from sdhs.dynamics import outputs
 from sdhs.dynamics.two_body import Measured, all_finite, evaluate_kernel
 from sdhs.loops.result import END_NO_CONTACT
 from sdhs.model import Model, make_data
+from sdhs.model.model import DST_ALPHA_PC, DST_E_PC, DST_P_PC
 from sdhs.net import packets
 from sdhs.net import wire
 from sdhs.net.sample import NSAMPLE, SAMPLE_SCHEMA, SM_CODE, SM_P, SM_R, SM_REL, SM_SENSOR, SM_W, SOURCE_DCU, SOURCE_RIG
@@ -42,7 +45,7 @@ from sdhs.net.sequence import health_columns
 from sdhs.sensor.ft_sensor import SAT_ANY
 from sdhs.telemetry.recorder import StreamRecorder
 from sdhs.telemetry.stream import Publisher
-from sdhs.units.dcu import dcu_start, dcu_tick, describe_runaway, loop_power, runaway_check
+from sdhs.units.dcu import dcu_start, dcu_tick, describe_runaway, loop_power, observe, runaway_check
 from sdhs.units.entry import entry_point
 
 STATE_TRACKING = 0
@@ -53,13 +56,14 @@ STALE_NS = 50_000_000
 PHASE_NS = 300_000  #: realtime: the DCU's ticks are released this long after the rig's
 
 DCU_HEAD = ["k", "E_loop", "dcu_active", "dcu_state"]  #: dcu_state: STATE_TRACKING or STATE_FROZEN
+PC_COLUMNS = ["E_pc", "alpha_pc", "P_pc"]  #: the passivity controller's (sdhs.loops.hil.HIL_ROW)
 LINKS = ("sample",)  #: the links the DCU receives (health columns, sdhs.distributed.health)
 
 
 def dcu_record_columns() -> list[str]:
     """The DCU's row: tick, energy observer, state, the base telemetry columns of its virtual
     bodies (docs/telemetry.md: ``F_S_S_*`` is the wrench it used), then its health columns."""
-    return DCU_HEAD + list(outputs.BASE_COLUMNS) + health_columns(LINKS)
+    return DCU_HEAD + list(outputs.BASE_COLUMNS) + PC_COLUMNS + health_columns(LINKS)
 
 
 def dcu_row(m: Model, d, t: float, full: np.ndarray) -> None:
@@ -74,6 +78,7 @@ def warm_dcu(m: Model) -> None:
     d = make_data(m)
     dcu_tick(m, d, 0, 0.0)
     loop_power(m, d, np.zeros(12))
+    observe(m, d, np.zeros(12))
     runaway_check(m, d.w_meas, 0.0)
     b = np.zeros(packets.frame_size(NSAMPLE), dtype=np.uint8)
     wire.pack_frame(b, 0, 0, 0, SAMPLE_SCHEMA, SOURCE_RIG, np.zeros(NSAMPLE))
@@ -119,7 +124,8 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
     row = np.zeros(len(cols))
     full = np.zeros(outputs.NCOL)  # the whole row; the DCU records its base columns
     i_base = len(DCU_HEAD)
-    i_health = i_base + outputs.NBASE
+    i_pc = i_base + outputs.NBASE
+    i_health = i_pc + len(PC_COLUMNS)
     pub = Publisher(cols, source=SOURCE_DCU, host=host, port=publish_port or 0)
     log = FaultLog("dcu", pub)
     sock = bind_udp(host, port)
@@ -133,7 +139,7 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
     t_origin = [0]
     warm_dcu(m)  # compile (or load) the kernels before 'ready': the first tick must not wait for numba
     tick = entry_point(dcu_tick, m, d, 0, 0.0)  # typed once (sdhs.units.entry)
-    power = entry_point(loop_power, m, d, rel)
+    power = entry_point(observe, m, d, rel)
     runaway = entry_point(runaway_check, m, d.w_meas, 0.0)
     freeze_kernels()
     t0 = wait_go(wait_for_go)
@@ -176,7 +182,8 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
         """The row of tick k-1 (the in-process loop's order), after its integration."""
         if k % re == 0 or code != 0:
             dcu_row(m, d, (k - 1) * dt + dt, full)
-            row[i_base:i_health] = full[: outputs.NBASE]
+            row[i_base:i_pc] = full[: outputs.NBASE]
+            row[i_pc], row[i_pc + 1], row[i_pc + 2] = d.dst[DST_E_PC], d.dst[DST_ALPHA_PC], d.dst[DST_P_PC]
             row[0], row[1], row[2] = k - 1, st["e_loop"], 1.0 if st["active"] else 0.0
             row[3] = STATE_FROZEN if st["frozen"] else STATE_TRACKING
             rec.append(row)
@@ -185,6 +192,7 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
     def integrate(k, t):
         active = tick(m, d, int(k), float(t))
         st["active"] = bool(active)
+        st["e_loop"] = float(d.e_loop[0])  # the passivity controller takes what it removes from it
         return active
 
     def step(k):
@@ -226,7 +234,8 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
                     log.add(t, "sensor: NaN sample; bodies frozen" if bad else "sensor: saturated sample; bodies frozen")
             # the energy observer and the row of tick k-1 (the in-process loop's order)
             if got and st["active"] and not st["frozen"]:
-                st["e_loop"] += power(m, d, rel) * dt
+                power(m, d, rel)
+                st["e_loop"] = float(d.e_loop[0])
             if st["active"] and not st["frozen"]:
                 rc = runaway(m, d.w_meas, st["e_loop"])
                 if rc != 0:  # a load or the loop's energy beyond its limit: freeze; the SCU stops safely

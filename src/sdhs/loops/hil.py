@@ -34,6 +34,13 @@ from sdhs.mechanism.slots import D_DRIVES, NDISS, NTEL, NXM
 from sdhs.model import Data, Model, ModelError, has_hil, make_data, platform_of, scenario_of
 from sdhs.model.model import (
     DST_ACTIVE,
+    DST_ALPHA_PC,
+    DST_ALPHA_PC_MAX,
+    DST_E_PC,
+    DST_F_PC,
+    DST_P_PC,
+    DST_PC_LIMITED,
+    DST_PC_TICKS,
     DST_T_TRIGGER,
     HP_APPROACH,
     HP_HORIZON,
@@ -44,7 +51,7 @@ from sdhs.model.model import (
     RIG_W_S,
     RWS_REL,
 )
-from sdhs.units.dcu import dcu_start, dcu_tick, describe_runaway, loop_power, runaway_check
+from sdhs.units.dcu import dcu_start, dcu_tick, describe_runaway, observe, runaway_check
 from sdhs.units.rig import rig_telemetry, rig_tick
 from sdhs.units.scu import scu_tick
 
@@ -65,6 +72,11 @@ HIL_ROW = Layout("telemetry.hil", [
     scalar("limiter_flags", "-", "the SCU limiter's flags (sdhs.platform.limits)"),
     scalar("servo_flags", "-", "the servo model's flags"),
     scalar("sensor_flags", "-", "the sensor model's saturation flags"),
+    # the passivity controller (hil.passivity: controller; zeros otherwise), docs/hil.md
+    scalar("E_pc", "J", "energy the passivity controller has removed so far (>= 0, never decreases)"),
+    scalar("alpha_pc", "N s/m", "the controller's damping in this tick (0: not acting)"),
+    scalar("P_pc", "W", "the power of its force on the virtual bodies in this tick, -alpha |v_S|^2 (<= 0)"),
+    Block("F_pc_S", 3, "N", "S", "the controller's force at the sensor origin, in S (included in F_S_S)", ("x", "y", "z")),
 ])
 HIL_COLUMNS = HIL_ROW.columns()
 NHIL = HIL_ROW.size
@@ -78,6 +90,7 @@ H_WTRUE = C_HIL + HIL_ROW.at("F_S_S_true")
 H_ELOOP = C_HIL + HIL_ROW.at("E_loop")
 H_ACTIVE = C_HIL + HIL_ROW.at("dcu_active")
 H_FLAGS = C_HIL + HIL_ROW.at("limiter_flags")
+H_EPC = C_HIL + HIL_ROW.at("E_pc")
 
 
 class HilSetupError(ModelError):
@@ -118,6 +131,12 @@ def hil_row(m, d, t, active, lflags, row):
     row[H_FLAGS] = lflags
     row[H_FLAGS + 1] = rig[RIG_SERVO]
     row[H_FLAGS + 2] = rig[RIG_SENSOR]
+    dst = d.dst
+    row[H_EPC] = dst[DST_E_PC]
+    row[H_EPC + 1] = dst[DST_ALPHA_PC]
+    row[H_EPC + 2] = dst[DST_P_PC]
+    for i in range(3):
+        row[H_EPC + 3 + i] = dst[DST_F_PC + i]
 
 
 @njit(cache=True, _nrt=False, fastmath=False)
@@ -151,8 +170,8 @@ def hil_simulate(m, d, k0, n_steps, rec):
         if active:
             # energy observer (measurable signals only): the wrench the DCU applied, times the
             # difference of the virtual and the actual relative twist of B (d.ws holds the DCU's
-            # kinematics at t_{k+1} after dcu_tick; rel the rig's)
-            d.e_loop[0] += loop_power(m, d, rel) * dt
+            # kinematics at t_{k+1} after dcu_tick; rel the rig's); none with hil.passivity: off
+            observe(m, d, rel)
         kk = k + 1
         if kk % re == 0 or code != 0:
             r = kk // re if kk % re == 0 else kk // re + 1
@@ -209,11 +228,29 @@ def run_hil(m: Model, progress=None) -> RunResult:
     return RunResult(m, hil_columns(m), rec[:n_used], k, code, end_reason(code, kind.end_reasons), wall, extra)
 
 
+def passivity_summary(mode: str, dst, e_loop: float, dt: float) -> dict:
+    """summary.json's ``hil.passivity``: the mode and, from the DCU's state ``dst`` (DCU_STATE),
+    the energy the controller removed (J), its largest damping (N s/m), the time it acted and
+    the time its force bound limited it (s); ``E_loop_uncontrolled_J``: E_loop + removed_J, the
+    energy the loop created before the controller's dissipation (null with ``off``)."""
+    removed = float(dst[DST_E_PC])
+    return {
+        "mode": mode,
+        "removed_J": removed,
+        "max_alpha_N_s_per_m": float(dst[DST_ALPHA_PC_MAX]),
+        "acting_s": float(dst[DST_PC_TICKS]) * dt,
+        "force_limited_s": float(dst[DST_PC_LIMITED]) * dt,
+        "E_loop_uncontrolled_J": e_loop + removed if mode != "off" else None,
+    }
+
+
 def hil_summary(r: RunResult) -> dict:
-    """The HIL part of summary.json: trigger, energy observer, tracking, limiter activity."""
+    """The HIL part of summary.json: trigger, energy observer, passivity controller, tracking,
+    limiter activity."""
     m = r.model
     spec = scenario_of(m)
     dst = r.extra["dst"]
+    observed = spec.hil.passivity != "off"
     c = r.columns.index
     d = r.data
     t = d[:, c("t")]
@@ -225,8 +262,9 @@ def hil_summary(r: RunResult) -> dict:
         "approach_time_s": float(m.hil[HP_APPROACH]),
         "triggered": bool(dst[DST_ACTIVE]),
         "trigger_time_s": float(dst[DST_T_TRIGGER]) if dst[DST_ACTIVE] else None,
-        "E_loop_J": float(r.extra["e_loop"]),
+        "E_loop_J": float(r.extra["e_loop"]) if observed else None,
         "runaway": r.extra.get("runaway"),  # what stopped the run, if a runaway limit did (docs/hil.md)
+        "passivity": passivity_summary(spec.hil.passivity, dst, float(r.extra["e_loop"]), m.dt),
     }
     if active.any():
         i0 = int(np.argmax(active))
@@ -245,7 +283,8 @@ def hil_summary(r: RunResult) -> dict:
         contacts = []
         for a, b in zip(edges[::2], edges[1::2]):
             b = min(b, len(t) - 1)
-            contacts.append({"t_start_s": float(t[a]), "t_end_s": float(t[b]), "E_loop_J": float(el[b] - el[max(a - 1, 0)])})
+            e_contact = float(el[b] - el[max(a - 1, 0)]) if observed else None
+            contacts.append({"t_start_s": float(t[a]), "t_end_s": float(t[b]), "E_loop_J": e_contact})
         out["contacts"] = contacts[:50]
     lim = d[:, c("limiter_flags")]
     out["limiter_active_steps"] = int((lim != 0).sum())

@@ -35,6 +35,8 @@ from sdhs.mechanism.initial_conditions import body_initial_states, relative_init
 from sdhs.model.model import (
     COMPENSATIONS,
     HP_APPROACH,
+    HP_PASSIVITY,
+    PASSIVITY_MODES,
     HP_LIMITS,
     RUNAWAY_KEYS,
     HP_COMP,
@@ -70,12 +72,15 @@ def approach_energy(spec) -> float:
 
 def runaway_limits(spec) -> np.ndarray:
     """``hil.limits`` as the Model's HP_LIMITS block (RUNAWAY_KEYS order; inf = off). ``energy_J:
-    auto`` = the approach's kinetic energy (:func:`approach_energy`), at least 1 J."""
+    auto`` = the approach's kinetic energy (:func:`approach_energy`), at least 1 J; no energy limit
+    with ``hil.passivity: off`` (no observer to check)."""
     lim = spec.hil.limits
     out = np.full(len(RUNAWAY_KEYS), np.inf)
     if not lim.enabled:
         return out
     for i, key in enumerate(RUNAWAY_KEYS):
+        if key == "energy_J" and spec.hil.passivity == "off":
+            continue
         v = getattr(lim, key)
         if v == "auto":
             v = max(approach_energy(spec), 1.0)
@@ -260,6 +265,7 @@ def build_model(spec: Scenario, hil: bool | None = None) -> Model:
     hp[HP_QAG : HP_QAG + 4] = spec.active.static_frame.q_AG
     hp[HP_APPROACH] = h.approach_time
     hp[HP_LIMITS : HP_LIMITS + 6] = runaway_limits(spec)
+    hp[HP_PASSIVITY] = PASSIVITY_MODES[h.passivity]
     empty_plan = _frozen(np.zeros((0, 6)))
     m = Model(
         dynamics=dynamics,

@@ -37,6 +37,10 @@ COMP_NONE = 0
 COMP_PREDICTION = 1
 COMP_FORCE_CORRECTION = 2
 COMPENSATIONS = {"none": COMP_NONE, "prediction": COMP_PREDICTION, "force_correction": COMP_FORCE_CORRECTION}
+PASSIVITY_OBSERVER = 0  #: the energy observer E_loop only (nothing changed)
+PASSIVITY_CONTROLLER = 1  #: the observer and the time-domain passivity controller
+PASSIVITY_OFF = 2  #: neither: E_loop is not integrated
+PASSIVITY_MODES = {"observer": PASSIVITY_OBSERVER, "controller": PASSIVITY_CONTROLLER, "off": PASSIVITY_OFF}
 
 HIL = Layout("model.hil", [
     scalar("ideal_platform", "-", "1: legs follow the commands after delay_steps (no servo model)"),
@@ -49,6 +53,7 @@ HIL = Layout("model.hil", [
     scalar("approach_time", "s", "the planner's time from home to the initial pose"),
     Block("limits", 6, "N, N m, J", "S", "runaway limits: compression, tension, shear (N), bending, torsion (N m), "
           "E_loop (J); inf = off (sdhs.units.dcu.runaway_check)"),
+    scalar("passivity", "-", "hil.passivity: PASSIVITY_OBSERVER, PASSIVITY_CONTROLLER or PASSIVITY_OFF"),
 ])
 HP_IDEAL = HIL.at("ideal_platform")
 HP_DELAY = HIL.at("delay_steps")
@@ -59,6 +64,7 @@ HP_KCORR = HIL.at("k_correction")
 HP_QAG = HIL.at("q_AG")
 HP_APPROACH = HIL.at("approach_time")
 HP_LIMITS = HIL.at("limits")
+HP_PASSIVITY = HIL.at("passivity")
 #: the runaway limits in the order of the HP_LIMITS block (scenario keys hil.limits.<name>)
 RUNAWAY_KEYS = ("compression_N", "tension_N", "shear_N", "bending_N_m", "torsion_N_m", "energy_J")
 NHP = HIL.size
@@ -68,10 +74,25 @@ DCU_STATE = Layout("model.dcu", [
     scalar("active", "-", "1 once the DCU has been triggered"),
     scalar("t_trigger", "s", "the trigger's time"),
     scalar("in_contact", "-", "1 while the measured force is above the trigger force"),
+    # the passivity controller (sdhs.units.dcu.passivity_control, docs/hil.md "Passivity control")
+    scalar("E_pc", "J", "energy the passivity controller has removed so far (>= 0, never decreases)"),
+    scalar("alpha_pc", "N s/m", "the controller's damping in this tick (0: not acting)"),
+    scalar("P_pc", "W", "the power its force delivers to the virtual bodies in this tick, -alpha |v_S|^2 (<= 0)"),
+    scalar("alpha_pc_max", "N s/m", "the largest damping so far"),
+    scalar("pc_ticks", "-", "ticks in which the controller acted"),
+    scalar("pc_limited", "-", "ticks in which the force bound |F_pc| <= |F_meas| limited it"),
+    Block("F_pc_S", 3, "N", "S", "the controller's force at the sensor origin, in S (this tick)", ("x", "y", "z")),
 ])
 DST_ACTIVE = DCU_STATE.at("active")
 DST_T_TRIGGER = DCU_STATE.at("t_trigger")
 DST_IN_CONTACT = DCU_STATE.at("in_contact")
+DST_E_PC = DCU_STATE.at("E_pc")
+DST_ALPHA_PC = DCU_STATE.at("alpha_pc")
+DST_P_PC = DCU_STATE.at("P_pc")
+DST_ALPHA_PC_MAX = DCU_STATE.at("alpha_pc_max")
+DST_PC_TICKS = DCU_STATE.at("pc_ticks")
+DST_PC_LIMITED = DCU_STATE.at("pc_limited")
+DST_F_PC = DCU_STATE.at("F_pc_S")
 NDST = DCU_STATE.size
 
 # ---- the docking simulator's state (Data.rig) -----------------------------------------------

@@ -6,8 +6,10 @@ and twist of this tick, so the trigger at first touch is bumpless); the first se
 |F| >= ``hil.trigger_force`` starts the DCU; from then on the sample (after force correction, if
 chosen) is moved to both centroids, the dynamics advance one step (:func:`dcu_step`) and the
 location q of eq. 14 and the plate's twist go to the SCU. The energy observer's power is
-:func:`loop_power`. docs/hil.md has the loop; the realtime DCU process is
-:mod:`sdhs.distributed.dcu`.
+:func:`loop_power`, its integration :func:`observe`; with ``hil.passivity: controller`` the
+time-domain passivity controller (:func:`passivity_control`) adds, in each tick, the damping
+that removes the energy the observer has seen the loop create. docs/hil.md has the loop and the
+controller's equations; the realtime DCU process is :mod:`sdhs.distributed.dcu`.
 """
 
 from __future__ import annotations
@@ -35,13 +37,23 @@ from sdhs.math.rotations import R_to_quat, cardan_yzx_to_R, quat_mul
 from sdhs.model.model import (
     COMP_FORCE_CORRECTION,
     DST_ACTIVE,
+    DST_ALPHA_PC,
+    DST_ALPHA_PC_MAX,
+    DST_E_PC,
+    DST_F_PC,
     DST_IN_CONTACT,
+    DST_P_PC,
+    DST_PC_LIMITED,
+    DST_PC_TICKS,
     DST_T_TRIGGER,
     HP_COMP,
     HP_KCORR,
     HP_LIMITS,
+    HP_PASSIVITY,
     HP_QAG,
     HP_TRIGGER,
+    PASSIVITY_CONTROLLER,
+    PASSIVITY_OFF,
     RUNAWAY_KEYS,
 )
 
@@ -156,11 +168,74 @@ def force_correction(m, d, w_meas, out_w):
 
 
 @njit(cache=True, _nrt=False, fastmath=False)
+def passivity_control(m, d, f_meas):
+    """The time-domain passivity controller (Ryu, Kwon and Hannaford 2004), series form at the
+    port to the virtual bodies: if the loop has created energy (``d.e_loop[0]`` = E > 0, the
+    observer's sum through t_k), a damper alpha at the sensor origin S, F_pc = -alpha v_S (v_S:
+    S's velocity relative to G in the DCU, from d.x), dissipates it in this tick:
+    alpha = E / (dt |v_S|^2), bounded by |F_pc| = alpha |v_S| <= ``f_meas`` = |F_meas| (N). The
+    removed energy alpha |v_S|^2 dt (= E unless bounded) is taken from d.e_loop and added to
+    E_pc; F_pc (in S, no moment about S) is added to d.w_used. This tick's alpha, power
+    -alpha |v_S|^2 and F_pc, the running maximum and the counts are in d.dst (DCU_STATE).
+    Nothing changes while E <= 0, before contact (F_meas = 0) or at rest (v_S = 0)."""
+    dst = d.dst
+    dst[DST_ALPHA_PC] = 0.0
+    dst[DST_P_PC] = 0.0
+    for i in range(3):
+        dst[DST_F_PC + i] = 0.0
+    e = d.e_loop[0]
+    if not (e > 0.0 and f_meas > 0.0):
+        return
+    relative_kinematics(m.dynamics, m.body, d.x, d.ws, d.wm)
+    bp = m.body
+    ws = d.ws
+    g = W_RGB
+    p = bodies.P_BS_B
+    # r = R_GB p_BS_B; v_S = v_GB_G + w_GB_G x r (G)
+    rx = ws[g + 0] * bp[p] + ws[g + 1] * bp[p + 1] + ws[g + 2] * bp[p + 2]
+    ry = ws[g + 3] * bp[p] + ws[g + 4] * bp[p + 1] + ws[g + 5] * bp[p + 2]
+    rz = ws[g + 6] * bp[p] + ws[g + 7] * bp[p + 1] + ws[g + 8] * bp[p + 2]
+    wx, wy, wz = ws[W_WGB], ws[W_WGB + 1], ws[W_WGB + 2]
+    vx = ws[W_VGB] + (wy * rz - wz * ry)
+    vy = ws[W_VGB + 1] + (wz * rx - wx * rz)
+    vz = ws[W_VGB + 2] + (wx * ry - wy * rx)
+    v2 = vx * vx + vy * vy + vz * vz
+    if not v2 > 0.0:
+        return
+    dt = m.dt
+    alpha = e / (dt * v2)
+    removed = e
+    alpha_max = f_meas / math.sqrt(v2)
+    if alpha > alpha_max:
+        alpha = alpha_max
+        removed = alpha * v2 * dt
+        dst[DST_PC_LIMITED] += 1.0
+    # F_pc in G -> B (R_BG = R_GB^T) -> S (R_SB = R_BS^T)
+    Fx, Fy, Fz = -alpha * vx, -alpha * vy, -alpha * vz
+    fb0 = ws[g + 0] * Fx + ws[g + 3] * Fy + ws[g + 6] * Fz
+    fb1 = ws[g + 1] * Fx + ws[g + 4] * Fy + ws[g + 7] * Fz
+    fb2 = ws[g + 2] * Fx + ws[g + 5] * Fy + ws[g + 8] * Fz
+    rs = bodies.R_BS
+    for i in range(3):
+        fs = bp[rs + i] * fb0 + bp[rs + 3 + i] * fb1 + bp[rs + 6 + i] * fb2
+        dst[DST_F_PC + i] = fs
+        d.w_used[i] += fs
+    d.e_loop[0] = e - removed
+    dst[DST_E_PC] += removed
+    dst[DST_ALPHA_PC] = alpha
+    dst[DST_P_PC] = -alpha * v2
+    if alpha > dst[DST_ALPHA_PC_MAX]:
+        dst[DST_ALPHA_PC_MAX] = alpha
+    dst[DST_PC_TICKS] += 1.0
+
+
+@njit(cache=True, _nrt=False, fastmath=False)
 def dcu_tick(m, d, k, t):
     """One DCU tick k at time t (s): d.w_meas (6,) the sensor sample in; d.q, d.twist (6,) the
     location and the plate twist out; d.w_used (6,) the wrench applied (after force correction);
-    d.dst the trigger state. Before the trigger the bodies follow the planner (m.plan_q[k],
-    m.plan_twist[k], the last entry past its end). Returns True if the DCU is active."""
+    d.dst the trigger state (and the passivity controller's, which adds its force to d.w_used and
+    takes the energy it removes from d.e_loop). Before the trigger the bodies follow the planner
+    (m.plan_q[k], m.plan_twist[k], the last entry past its end). Returns True if the DCU is active."""
     dst = d.dst
     w_meas = d.w_meas
     hp = m.hil
@@ -185,6 +260,8 @@ def dcu_tick(m, d, k, t):
     else:
         for i in range(6):
             d.w_used[i] = w_meas[i]
+    if hp[HP_PASSIVITY] == PASSIVITY_CONTROLLER:
+        passivity_control(m, d, f)
     dcu_step(m, d, d.w_used, d.q)
     plate_twist(m.body, d.ws, d.twist)
     return True
@@ -192,18 +269,33 @@ def dcu_tick(m, d, k, t):
 
 @njit(cache=True, _nrt=False, fastmath=False)
 def loop_power(m, d, rel):
-    """The power the wrench the DCU applied (d.w_used, at the sensor in S) delivers through the
-    loop's error: moved to B, times the virtual minus the actual relative twist of B (d.ws: the
-    DCU's kinematics after its step; ``rel`` (12,): the rig's relative state, v_GB_G at [3:6],
-    w_GB_G at [6:9]). The energy observer ``E_loop`` integrates it (docs/hil.md)."""
+    """The power the wrench the DCU applied (d.w_used, at the sensor in S; without the passivity
+    controller's force, whose power is booked where it acts) delivers through the loop's error:
+    moved to B, times the virtual minus the actual relative twist of B (d.ws: the DCU's
+    kinematics after its step; ``rel`` (12,): the rig's relative state, v_GB_G at [3:6], w_GB_G
+    at [6:9]). The energy observer ``E_loop`` integrates it (docs/hil.md)."""
     ws = d.ws
     g = W_RGB
     R = (ws[g], ws[g + 1], ws[g + 2], ws[g + 3], ws[g + 4], ws[g + 5], ws[g + 6], ws[g + 7], ws[g + 8])
-    F, M = sensor_to_body(m.body, R, d.w_used)
+    w = d.w_used
+    if d.dst[DST_ALPHA_PC] > 0.0:
+        fp = DST_F_PC
+        dst = d.dst
+        F, M = sensor_to_body(m.body, R, (w[0] - dst[fp], w[1] - dst[fp + 1], w[2] - dst[fp + 2], w[3], w[4], w[5]))
+    else:
+        F, M = sensor_to_body(m.body, R, w)
     dp = 0.0
     for i in range(3):
         dp += F[i] * (ws[W_VGB + i] - rel[3 + i]) + M[i] * (ws[W_WGB + i] - rel[6 + i])
     return dp
+
+
+@njit(cache=True, _nrt=False, fastmath=False)
+def observe(m, d, rel):
+    """The energy observer's step at the end of a tick: d.e_loop[0] += :func:`loop_power` * dt
+    (``rel`` as there); nothing with ``hil.passivity: off``."""
+    if m.hil[HP_PASSIVITY] != PASSIVITY_OFF:
+        d.e_loop[0] += loop_power(m, d, rel) * m.dt
 
 
 #: the runaway limits' words and units (RUNAWAY_KEYS order)
