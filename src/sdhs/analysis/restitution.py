@@ -12,7 +12,7 @@ velocity along the contact normal (the DCU's virtual bodies in the HIL run).
 from __future__ import annotations
 
 from sdhs.config.loader import validate_scenario
-from sdhs.loops.hil import run_hil
+from sdhs.loops.hil import hil_summary, run_hil
 from sdhs.loops.ideal import run_ideal
 from sdhs.model import build_model
 
@@ -29,8 +29,9 @@ SPHERE_R = 0.05
 
 
 def impact_scenario(stiffness: float, damping_ratio: float = 0.1, delay_ms: float = 0.0, compensation: str = "none",
-                    loop: str = "hil", step: float = 1e-3) -> dict:
-    """The benchmark's scenario as a mapping (validate with sdhs.validate_scenario)."""
+                    loop: str = "hil", step: float = 1e-3, passivity: str = "observer") -> dict:
+    """The benchmark's scenario as a mapping (validate with sdhs.validate_scenario); ``passivity``
+    as ``hil.passivity``."""
     c = 2.0 * damping_ratio * math.sqrt(stiffness * M_RED)
     t_contact = math.pi / math.sqrt(stiffness / M_RED)
     duration = (1.0 if loop == "hil" else 0.0) + 0.05 + 3.0 * t_contact + 0.1
@@ -54,7 +55,7 @@ def impact_scenario(stiffness: float, damping_ratio: float = 0.1, delay_ms: floa
         "initial": {"relative": {"lateral_offset": [0.0, 0.0], "cardan": [0.0, 0.0, 0.0],
                                   "approach_velocity": [V0, 0.0, 0.0], "gap": 0.005}},
         "hil": {"platform_model": "ideal", "delay_ms": delay_ms, "trigger_force": 1.0, "approach_time": 1.0,
-                "cruise_time": 0.3, "compensation": comp,
+                "cruise_time": 0.3, "compensation": comp, "passivity": passivity,
                 "limits": {"enabled": False}},  # a benchmark of the loop's error: unstable loops run to the end
     }
 
@@ -72,24 +73,29 @@ def _restitution(res) -> float:
 
 
 def restitution_benchmark(stiffness: float, delay_ms: float, compensation: str = "none", damping_ratio: float = 0.1,
-                          step: float = 1e-3) -> dict:
+                          step: float = 1e-3, passivity: str = "observer") -> dict:
     """Run the impact through the ideal loop and the HIL loop (platform delay ``delay_ms``, ms;
-    ``compensation`` as ``hil.compensation.method``) for contact stiffness ``stiffness`` (N/m),
-    damping ratio ``damping_ratio`` and step ``step`` (s).
+    ``compensation`` as ``hil.compensation.method``, ``passivity`` as ``hil.passivity``) for
+    contact stiffness ``stiffness`` (N/m), damping ratio ``damping_ratio`` and step ``step`` (s).
 
     Returns the inputs, the reduced mass (kg), the approach speed (m/s), both coefficients of
-    restitution, the HIL one's relative error to the ideal one and the HIL run's loop energy
-    ``E_loop_J`` (J). Raises RuntimeError if a run has no contact or the bodies have not separated
-    by its end, ScenarioError if the inputs make an invalid scenario.
+    restitution, the HIL one's relative error to the ideal one, the HIL run's loop energy
+    ``E_loop_J`` (J), the energy the passivity controller removed ``removed_J`` (J), the energy
+    the loop created by the model's own account ``energy_created_J`` (J) and the impact's kinetic
+    energy ``impact_energy_J``. Raises RuntimeError if a run has no contact or the bodies have not
+    separated by its end, ScenarioError if the inputs make an invalid scenario.
     """
     ideal = run_ideal(build_model(validate_scenario(impact_scenario(stiffness, damping_ratio, loop="ideal", step=step))))
-    hil = run_hil(build_model(validate_scenario(impact_scenario(stiffness, damping_ratio, delay_ms, compensation, step=step)), hil=True))
+    hil = run_hil(build_model(validate_scenario(impact_scenario(stiffness, damping_ratio, delay_ms, compensation, step=step,
+                                                                passivity=passivity)), hil=True))
+    hs = hil_summary(hil)
     e_ideal = _restitution(ideal)
     e_hil = _restitution(hil)
     return {
         "stiffness_N_per_m": stiffness,
         "delay_ms": delay_ms,
         "compensation": compensation,
+        "passivity": passivity,
         "damping_ratio": damping_ratio,
         "reduced_mass_kg": M_RED,
         "approach_speed_m_s": V0,
@@ -98,4 +104,7 @@ def restitution_benchmark(stiffness: float, delay_ms: float, compensation: str =
         "restitution_hil": e_hil,
         "relative_error": (e_hil - e_ideal) / e_ideal,
         "E_loop_J": hil.extra["e_loop"],
+        "removed_J": hs["passivity"]["removed_J"],
+        "energy_created_J": hs.get("energy_created_J"),
+        "impact_energy_J": 0.5 * M_RED * V0**2,
     }
