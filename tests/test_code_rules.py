@@ -137,8 +137,9 @@ def test_python_examples_of_the_docs_run(doc):
 
 #: where a mechanism type's name may appear outside the mechanism package and its scenario
 #: schema: the shipped scenarios that use one, the restitution benchmark (a plane contact by
-#: definition) and the figures' phase colours (a palette, with spare colours for other names)
-_NAME_ALLOWED = {"presets/paper.yaml", "analysis/restitution.py", "report/figures.py"}
+#: definition), the measured delay margins (a bilateral spring by definition) and the figures'
+#: phase colours (a palette, with spare colours for other names)
+_NAME_ALLOWED = {"presets/paper.yaml", "analysis/restitution.py", "analysis/margins.py", "report/figures.py"}
 
 
 def test_mechanism_type_names_live_in_the_mechanism_package():

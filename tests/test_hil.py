@@ -81,6 +81,33 @@ def test_linear_stability_boundary_matches_nonlinear_hil_runs(delay_ms):
     assert growth[1.25] < 0.6, growth
 
 
+@pytest.mark.parametrize("comp", ["none", "prediction", "force_correction"])
+def test_delay_margins_match_nonlinear_hil_runs(comp):
+    """The largest extra delay the linear loop tolerates with each compensation (sdhs stability's
+    delay_margins_ms; 13.2 / 41.2 / 112 ms at 1.5 x the minimum ratio, k = 1e5 N/m): the in-process
+    HIL loop's oscillation decays at 0.9 x that delay and grows at 1.2 x it (measured boundary:
+    14.1-15.0 and 42.2-43.1 ms, 6 % and 3 % above the linear figure); with the passivity
+    controller it still decays at 1.2 x (the measured margin is beyond 60 ms for all three)."""
+    from sdhs.analysis.margins import delay_margins, oscillation_growth, spring_scenario
+    from sdhs.model.model import HP_HORIZON
+
+    mA, mB, k, zeta, zb = 13000.0, 1300.0, 1e5, 0.2, 0.7
+    m = mA * mB / (mA + mB)
+    r = 1.5 * StabilityProblem(m, k, zeta, zb, sample_s=1e-3).min_bandwidth_ratio()
+    margin_ms = 1e3 * delay_margins(m, k, zeta, zb, r, 0.0, 1e-3)[comp]
+    assert {"none": 13.24, "prediction": 41.23, "force_correction": 111.9}[comp] == pytest.approx(margin_ms, rel=2e-3)
+    # the SCU's horizon stays the nominal loop's: it does not know the extra delay
+    horizon_ms = 1e3 * build_model(validate_scenario(spring_scenario(r, 0.0, comp)), hil=True).hil[HP_HORIZON]
+
+    def growth(f, passivity="observer"):
+        s = spring_scenario(r, f * margin_ms, comp, passivity, horizon_ms=horizon_ms)
+        return oscillation_growth(run_hil(build_model(validate_scenario(s), hil=True)))
+
+    assert growth(0.9) < 0.8
+    assert growth(1.2) > 1.1
+    assert growth(1.2, "controller") < 0.7
+
+
 def test_compensation_lowers_the_restitution_error():
     base = restitution_benchmark(1e7, 5.0, "none")
     assert base["relative_error"] > 1.0  # the delay injects energy: e more than doubles

@@ -441,6 +441,11 @@ def test_cli_json(capsys):
     assert res["min_bandwidth_ratio"] == pytest.approx(prob.min_bandwidth_ratio(), rel=1e-12)
     assert res["delay_free_min_bandwidth_ratio"] == pytest.approx(0.2 / 0.7 + 0.7 / 0.2)
     assert res["at_ratio"]["stable"] is True and res["at_ratio"]["delay_margin_ms"] > 0
+    # the extra delay tolerated with each compensation: without one it is the delay margin of the
+    # same continuous loop (computed apart, from the crossovers of the compensated loop's L)
+    dm = res["at_ratio"]["delay_margins_ms"]
+    assert dm["none"] == pytest.approx(res["at_ratio"]["delay_margin_ms"], rel=1e-3)
+    assert dm["prediction"] > dm["none"] and dm["force_correction"] > dm["none"]
 
 
 def test_cli_table_and_discrete(capsys):
@@ -458,12 +463,15 @@ def test_cli_table_and_discrete(capsys):
         (["--delay-ms", "-1"], "error: --delay-ms: must be >= 0 (got -1)"),
         (["--sample-ms", "0"], "error: --sample-ms: must be > 0 (got 0)"),
         (["--bandwidth-ratio", "-2"], "error: --bandwidth-ratio: must be > 0 (got -2)"),
+        (["--nonlinear", ""], "error: --nonlinear: needs --bandwidth-ratio"),
     ],
 )
 def test_cli_bad_input_is_one_line_exit_2(capsys, extra, msg):
     args = list(ARGS)
     for i in range(0, len(extra), 2):
-        if extra[i] in args:
+        if extra[i + 1] == "":  # a flag
+            args.append(extra[i])
+        elif extra[i] in args:
             args[args.index(extra[i]) + 1] = extra[i + 1]
         else:
             args += extra[i : i + 2]

@@ -55,6 +55,9 @@ def stability(
     json_out: bool = typer.Option(False, "--json", help="print one JSON object"),
     plot: Optional[Path] = typer.Option(None, "--plot", metavar="FILE", help="draw the boundary map (ratio vs docking damping, one curve per delay)"),
     plot_delays_ms: str = typer.Option("0,1,2,5", "--plot-delays-ms", metavar="LIST", help="delays of the map's curves, ms"),
+    nonlinear: bool = typer.Option(False, "--nonlinear", help="with --bandwidth-ratio: also measure the delay margins with the "
+                                   "in-process HIL loop (bisection), without and with passivity control"),
+    nonlinear_max_ms: float = typer.Option(60.0, "--nonlinear-max-ms", metavar="MS", help="largest extra delay the bisection tries, ms"),
 ) -> None:
     """Smallest platform bandwidth ratio w_b / w_n with a stable HIL loop, margins, boundary map."""
     if not (math.isfinite(delay_ms) and delay_ms >= 0.0):
@@ -62,6 +65,10 @@ def stability(
     if sample_ms is not None and not (math.isfinite(sample_ms) and sample_ms > 0.0):
         raise BadInput(f"--sample-ms: must be > 0 (got {sample_ms:g})")
     delays_map = _ms_list(plot_delays_ms, "--plot-delays-ms") if plot is not None else []
+    if nonlinear and bandwidth_ratio is None:
+        raise BadInput("--nonlinear: needs --bandwidth-ratio (the margins are at one ratio)")
+    if not (math.isfinite(nonlinear_max_ms) and 0.0 < nonlinear_max_ms < 60.0 + 1e-9):
+        raise BadInput(f"--nonlinear-max-ms: must be in (0, 60] (got {nonlinear_max_ms:g})")
 
     from sdhs.analysis.stability import (
         StabilityProblem,
@@ -88,6 +95,16 @@ def stability(
             at["bandwidth_hz"] = bandwidth_ratio * prob.natural_frequency_hz
             at["delay_margin_ms"] = None if at["delay_margin_s"] is None else 1e3 * at["delay_margin_s"]
             at["spectral_abscissa_per_s"] = prob.spectral_abscissa(bandwidth_ratio)
+            from sdhs.analysis.margins import delay_margins
+
+            dm = delay_margins(reduced_mass, stiffness, damping_ratio, platform_damping, bandwidth_ratio, delay_ms * 1e-3,
+                               prob.sample_s)
+            # the largest extra delay with each compensation, linear model (docs/hil.md, "Delay margins")
+            at["delay_margins_ms"] = {c: _finite(1e3 * v) for c, v in dm.items()}
+            if nonlinear:
+                at["delay_margins_measured_ms"] = _measured_margins(
+                    reduced_mass, stiffness, damping_ratio, platform_damping, bandwidth_ratio, delay_ms,
+                    sample_ms, nonlinear_max_ms)
     except ValueError as e:
         raise _bad(e) from None
 
@@ -126,6 +143,20 @@ def stability(
         print(json.dumps(res, indent=2))
         return
     _print_table(res)
+
+
+def _measured_margins(reduced_mass, stiffness, damping_ratio, platform_damping, ratio, delay_ms, sample_ms, max_ms):
+    """{passivity mode: {compensation: [lower, upper] ms}} from the in-process HIL loop (bisection)."""
+    from sdhs.analysis.margins import COMPENSATIONS, nonlinear_delay_margin
+
+    out = {}
+    for mode in ("observer", "controller"):
+        out[mode] = {}
+        for comp in COMPENSATIONS:
+            r = nonlinear_delay_margin(ratio, comp, mode, stiffness, damping_ratio, platform_damping, delay_ms, max_ms,
+                                       runs=6, reduced_mass=reduced_mass, step=(sample_ms or 1.0) * 1e-3)
+            out[mode][comp] = [r["lower_ms"], r["upper_ms"]]
+    return out
 
 
 def _finite(v):
@@ -170,6 +201,13 @@ def _print_table(res: dict) -> None:
             ("  delay margin (ms)", _fmt(at["delay_margin_ms"], ".4g")),
             ("  slowest mode decay rate (1/s)", _fmt(at["spectral_abscissa_per_s"], ".4g")),
         ]
+        for comp, v in at["delay_margins_ms"].items():
+            rows.append((f"  extra delay tolerated, {comp} (ms, linear)", _fmt(v, ".4g")))
+        for mode, per in (at.get("delay_margins_measured_ms") or {}).items():
+            word = "passivity controller" if mode == "controller" else "no passivity control"
+            for comp, (lo, hi) in per.items():
+                shown = f"> {lo:.3g}" if hi is None else f"{lo:.3g} .. {hi:.3g}"
+                rows.append((f"  extra delay tolerated, {comp}, {word} (ms, HIL runs)", shown))
     if "plot" in res:
         rows.append(("boundary map", res["plot"]))
     for k, v in rows:
