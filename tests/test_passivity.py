@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import yaml
 
 from sdhs import build_model, validate_scenario
 from sdhs.analysis.restitution import M_RED, V0, _restitution, impact_scenario
@@ -141,6 +142,10 @@ def test_controller_on_a_passive_loop_does_nothing():
 def test_invalid_passivity_mode_is_bad_input_naming_the_field():
     with pytest.raises(ScenarioError, match=r"hil\.passivity"):
         validate_scenario(_scenario(1e5, mode="damper"))
+    with pytest.raises(ScenarioError, match=r"hil\.passivity"):
+        validate_scenario(_scenario(1e5, mode=True))
+    # a bare `off` in YAML (or --set hil.passivity=off) reads as false: it means off
+    assert validate_scenario(_scenario(1e5, mode=yaml.safe_load("off"))).hil.passivity == "off"
 
 
 # ---- the compiled step against a plain NumPy reference -----------------------------------------

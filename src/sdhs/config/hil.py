@@ -98,6 +98,12 @@ class HilSpec(Strict):
     )
     safe_stop: SafeStopSpec = SafeStopSpec()
     limits: LimitsSpec = LimitsSpec()
+    @field_validator("passivity", mode="before")
+    @classmethod
+    def _passivity_off(cls, v):
+        # YAML 1.1 reads a bare `off` as false: that is the word meant
+        return "off" if v is False else v
+
     max_e2e_delay_ms: PosFloat | None = Field(
         None,
         description="end-to-end delay (sensor sample -> leg command applied by the platform) that the loop's stability "
