@@ -90,8 +90,20 @@ class HilSpec(Strict):
     approach_time: PosFloat = Field(3.0, description="time the planner takes from home to the initial pose (s)")
     cruise_time: PosFloat = Field(0.5, description="constant-velocity end of the approach (s)")
     compensation: CompensationSpec = CompensationSpec()
+    passivity: Literal["observer", "controller", "off"] = Field(
+        "observer",
+        description="observer: the energy observer E_loop only; controller: the observer and the time-domain passivity "
+        "controller (a damper on the virtual bodies that removes the energy the loop creates, its force at most the "
+        "measured one); off: neither (E_loop not integrated, hil.limits.energy_J not checked) (docs/hil.md)",
+    )
     safe_stop: SafeStopSpec = SafeStopSpec()
     limits: LimitsSpec = LimitsSpec()
+    @field_validator("passivity", mode="before")
+    @classmethod
+    def _passivity_off(cls, v):
+        # YAML 1.1 reads a bare `off` as false: that is the word meant
+        return "off" if v is False else v
+
     max_e2e_delay_ms: PosFloat | None = Field(
         None,
         description="end-to-end delay (sensor sample -> leg command applied by the platform) that the loop's stability "
