@@ -64,11 +64,6 @@ def test_lockstep_equals_in_process_run(lockstep_run):
     assert np.abs(d["F_S_S_true_x"]).max() > 50.0
 
 
-#: the passivity controller's telemetry columns: recorded by the DCU (units/dcu.arrows), not yet
-#: carried into the merged telemetry by the supervisor (docs/hil.md, "Passivity control")
-PC_ROW = ("E_pc", "alpha_pc", "P_pc", "F_pc_S_x", "F_pc_S_y", "F_pc_S_z")
-
-
 def test_lockstep_equals_in_process_run_with_the_passivity_controller(tmp_path):
     """The uncompensated paper loop with hil.passivity: controller, which acts from first touch
     (1.9 J removed in 1.2 s): the lockstep run equals the in-process one tick for tick, the
@@ -84,11 +79,10 @@ def test_lockstep_equals_in_process_run_with_the_passivity_controller(tmp_path):
     d = read_telemetry(tmp_path / "telemetry.parquet")
     r = run_hil(build_model(load_scenario(str(tmp_path / "scenario.yaml")), hil=True))
     assert len(d["t"]) == r.data.shape[0] == 1201
-    for i, c in enumerate(r.columns):
-        if c not in PC_ROW:
-            np.testing.assert_allclose(d[c], r.data[:, i], rtol=1e-12, atol=1e-12, err_msg=c)
+    for i, c in enumerate(r.columns):  # the controller's columns included
+        np.testing.assert_allclose(d[c], r.data[:, i], rtol=1e-12, atol=1e-12, err_msg=c)
     t = read_stream_file(tmp_path / "units" / "dcu.arrows")
-    dcu = {c: t.column(c).to_numpy() for c in ("E_pc", "alpha_pc", "P_pc", "E_loop")}
+    dcu = {c: t.column(c).to_numpy() for c in ("E_pc", "alpha_pc", "P_pc", "F_pc_S_x", "F_pc_S_y", "F_pc_S_z", "E_loop")}
     for c in dcu:
         np.testing.assert_allclose(dcu[c], r.col(c)[1:], rtol=1e-12, atol=1e-12, err_msg=c)
     assert r.col("E_pc")[-1] > 1.0

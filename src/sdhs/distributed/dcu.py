@@ -37,7 +37,7 @@ from sdhs.dynamics import outputs
 from sdhs.dynamics.two_body import Measured, all_finite, evaluate_kernel
 from sdhs.loops.result import END_NO_CONTACT
 from sdhs.model import Model, make_data
-from sdhs.model.model import DST_ALPHA_PC, DST_E_PC, DST_P_PC
+from sdhs.model.model import DST_ALPHA_PC, DST_E_PC, DST_F_PC, DST_P_PC
 from sdhs.net import packets
 from sdhs.net import wire
 from sdhs.net.sample import NSAMPLE, SAMPLE_SCHEMA, SM_CODE, SM_P, SM_R, SM_REL, SM_SENSOR, SM_W, SOURCE_DCU, SOURCE_RIG
@@ -56,7 +56,7 @@ STALE_NS = 50_000_000
 PHASE_NS = 300_000  #: realtime: the DCU's ticks are released this long after the rig's
 
 DCU_HEAD = ["k", "E_loop", "dcu_active", "dcu_state"]  #: dcu_state: STATE_TRACKING or STATE_FROZEN
-PC_COLUMNS = ["E_pc", "alpha_pc", "P_pc"]  #: the passivity controller's (sdhs.loops.hil.HIL_ROW)
+PC_COLUMNS = ["E_pc", "alpha_pc", "P_pc", "F_pc_S_x", "F_pc_S_y", "F_pc_S_z"]  #: the passivity controller's (sdhs.loops.hil.HIL_ROW)
 LINKS = ("sample",)  #: the links the DCU receives (health columns, sdhs.distributed.health)
 
 
@@ -191,6 +191,7 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
             dcu_row(m, d, (k - 1) * dt + dt, full)
             row[i_base:i_pc] = full[: outputs.NBASE]
             row[i_pc], row[i_pc + 1], row[i_pc + 2] = d.dst[DST_E_PC], d.dst[DST_ALPHA_PC], d.dst[DST_P_PC]
+            row[i_pc + 3 : i_pc + 6] = d.dst[DST_F_PC : DST_F_PC + 3]
             row[0], row[1], row[2] = k - 1, st["e_loop"], 1.0 if st["active"] else 0.0
             row[3] = STATE_FROZEN if st["frozen"] else STATE_TRACKING
             rec.append(row)

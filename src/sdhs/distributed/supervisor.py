@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from sdhs.config.loader import scenario_yaml
-from sdhs.distributed.dcu import warm_dcu
+from sdhs.distributed.dcu import PC_COLUMNS, warm_dcu
 from sdhs.distributed.faults import describe_fault, fault_arg
 from sdhs.distributed.rig import rig_mechanism_columns, warm_rig
 from sdhs.distributed.scu import warm_scu
@@ -286,6 +286,8 @@ def merge_rows(m: Model, dcu, scu, rig) -> np.ndarray:
             data[1:, i] = dcu[name]
         data[1:, hil_loop.H_ELOOP] = dcu["E_loop"]
         data[1:, hil_loop.H_ACTIVE] = dcu["dcu_active"]
+        for i, name in enumerate(PC_COLUMNS):  # the passivity controller's, in HIL_ROW's order from E_pc
+            data[1:, hil_loop.H_EPC + i] = dcu[name]
     for j in range(n):
         k = int(dcu["k"][j])
         r = data[j + 1]
