@@ -138,10 +138,14 @@ def test_a_bad_item_is_named_with_its_form(item, needle):
 
 
 def test_a_bad_fault_exits_2_with_one_line(tmp_path, capsys):
-    for item in ("delay=abc", "jitter=0", "stall=30", "delay=5@1:-1"):
+    for item in ("delay=abc", "jitter=0", "stall=30", "delay=5@1:-1", "bogus@1", "outage=0.1", "packet-loss=2", "nan-sample"):
         assert main(["hil", "paper", "--out", str(tmp_path / "o"), "--pacing", "realtime", "--fault", item]) == 2
         err = capsys.readouterr().err
         assert err.startswith(f"error: --fault {item}: ") and err.count("\n") == 1, err
+    # faults need realtime pacing: lockstep waits for every tick's input
+    assert main(["hil", "paper", "--out", str(tmp_path / "o"), "--fault", "nan-sample@1"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: --fault") and "realtime" in err and err.count("\n") == 1, err
     p = subprocess.run([Path(sys.executable).parent / "sdhs", "hil", "paper", "--out", str(tmp_path / "o"), "--pacing", "realtime",
                         "--fault", "delay=abc"], capture_output=True, text=True, timeout=120)
     assert p.returncode == 2

@@ -119,17 +119,6 @@ def test_kill_dcu_parks_and_nothing_hangs(tmp_path):
     _limits_ok(s)
 
 
-def test_bad_fault_argument_is_bad_input(tmp_path):
-    for arg in ("bogus@1", "outage=0.1", "packet-loss=2", "nan-sample"):
-        p = subprocess.run([PY, "-m", "sdhs", "hil", "paper", "--out", str(tmp_path), "--pacing", "realtime", "--fault", arg],
-                           capture_output=True, timeout=60)
-        assert p.returncode == 2, arg
-        assert p.stderr.decode().startswith("error: --fault"), p.stderr
-    p = subprocess.run([PY, "-m", "sdhs", "hil", "paper", "--out", str(tmp_path), "--fault", "nan-sample@1"],
-                       capture_output=True, timeout=60)
-    assert p.returncode == 2 and "realtime" in p.stderr.decode()
-
-
 def test_reorder_is_counted_late_and_survived(tmp_path):
     p, s = _hil(tmp_path, "--duration", "1.2", "--fault", "reorder=0.05")
     lk = s["distributed"]["links"]["location_dcu_to_scu"]
