@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from hil_runs import skip_if_host_stalled
 
-pytestmark = [pytest.mark.realtime, pytest.mark.slow]
+pytestmark = pytest.mark.slow  # the realtime-paced tests are marked realtime, each; lockstep times nothing
 
 PY = sys.executable
 SHORT = ["--set", "hil.approach_time=0.8", "--set", "hil.cruise_time=0.2"]
@@ -109,7 +109,11 @@ def test_lockstep_summary_links_and_exit(lockstep_run):
     assert (out / "scenario.yaml").is_file() and (out / "units" / "dcu.arrows").is_file()
 
 
-def test_realtime_completes_with_statistics(realtime_run, lockstep_run):
+@pytest.mark.realtime
+def test_realtime_completes_with_statistics(realtime_run):
+    from sdhs.config.loader import load_scenario
+    from sdhs.loops.hil import run_hil
+    from sdhs.model import build_model
     from sdhs.telemetry.parquet import read_telemetry
 
     out, p, summary = realtime_run
@@ -122,16 +126,17 @@ def test_realtime_completes_with_statistics(realtime_run, lockstep_run):
     for lk in dist["links"].values():
         assert {"sent", "received", "lost", "late", "duplicated"} <= set(lk)
     assert dist["platform"]["within_stroke"]
-    # the realtime run follows the lockstep one before contact (a loop delay of a tick or two;
-    # a stalled unit on a loaded host adds lag that the limiter catches up): within 2 cm, where a
-    # sign or frame error of the loop is tens of cm off
+    # the realtime run follows the in-process loop (which lockstep equals, above) before contact (a
+    # loop delay of a tick or two; a stalled unit on a loaded host adds lag that the limiter catches
+    # up): within 2 cm, where a sign or frame error of the loop is tens of cm off
     d = read_telemetry(out / "telemetry.parquet")
-    ref = read_telemetry(lockstep_run[0] / "telemetry.parquet")
+    ref = run_hil(build_model(load_scenario(str(out / "scenario.yaml")), hil=True))
     n = min(800, len(d["t"]))
-    assert np.abs(d["p_GP_G_act_x"][:n] - ref["p_GP_G_act_x"][:n]).max() < 2e-2
+    assert np.abs(d["p_GP_G_act_x"][:n] - ref.col("p_GP_G_act_x")[:n]).max() < 2e-2
     assert summary["hil"]["triggered"]
 
 
+@pytest.mark.realtime
 def test_realtime_paper_run_captures_and_completes(tmp_path):
     """The paper's docking through the three processes at 1 kHz (short approach): touch, capture,
     cushioning, retraction, aligned; no fault, the platform inside its limits."""
