@@ -3,9 +3,11 @@ complete, an earlier sdhs results folder replaced whole, another non-empty folde
 --force, and Ctrl-C leaving --out as it was (exit 130, one line)."""
 
 import os
+import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -80,13 +82,33 @@ def test_ctrl_c_exits_130_and_leaves_out_as_it_was(tmp_path):
     p = subprocess.Popen([sys.executable, "-m", "sdhs", "run", "free-flight-example", "--out", str(out), "-q",
                           "--set", "run.duration=100000", "--set", "run.record_every=10000"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    # its stderr read as it comes: a command that has to compile kernels first (another test
+    # process may be compiling them into the shared cache right now) says so, and is interrupted
+    # in its run, after "compiled N kernels"; a Ctrl-C inside numba's compile is not this test's
+    err_lines: list[bytes] = []
+    reader = threading.Thread(target=lambda: err_lines.extend(iter(p.stderr.readline, b"")), daemon=True)
+    reader.start()
     deadline = time.monotonic() + 300
-    while p.poll() is None and _cpu_s(p.pid) < imports_cpu + 1.5 and time.monotonic() < deadline:
+    cpu0, compiled = imports_cpu, False
+    while p.poll() is None and time.monotonic() < deadline:
+        text = b"".join(err_lines)
+        if b"compiling sdhs kernels" in text:
+            if not re.search(rb"compiled \d+ kernels? in", text):
+                time.sleep(0.05)
+                continue
+            if not compiled:
+                cpu0, compiled = _cpu_s(p.pid), True
+        if _cpu_s(p.pid) >= cpu0 + 1.5:
+            break
         time.sleep(0.05)
     if p.poll() is not None:
-        pytest.fail(f"the run ended before it could be interrupted: rc {p.returncode}: {p.stderr.read().decode()[-2000:]}")
+        pytest.fail(f"the run ended before it could be interrupted: rc {p.returncode}: {b''.join(err_lines).decode()[-2000:]}")
     p.send_signal(signal.SIGINT)
-    stdout, stderr = p.communicate(timeout=60)
+    p.wait(timeout=60)
+    stdout = p.stdout.read()
+    reader.join(timeout=10)
+    stderr = b"".join(err_lines)
+    stderr = b"\n".join(line for line in stderr.split(b"\n") if not line.startswith((b"compiling sdhs", b"  compiled", b"compiled ")))
     assert p.returncode == 130, stderr.decode()
     # one line, naming --out when the run had begun (the earliest Ctrl-C cannot know it yet)
     assert stderr.decode().splitlines()[-1] in (f"interrupted: no results written; {out} is as it was",
