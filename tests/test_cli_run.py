@@ -222,6 +222,47 @@ def test_compiling_is_announced_once_with_progress(capsys):
     assert capsys.readouterr().err == ""
 
 
+def test_ctrl_c_inside_a_compile_stops_the_command_when_the_compile_ends(capsys):
+    """numba calls back into Python from its compile's C code, and a KeyboardInterrupt raised in
+    such a callback is dropped: here a ctypes callback inside the compile delivers the Ctrl-C."""
+    import ctypes
+    import signal
+
+    from numba import njit
+    from numba.extending import overload
+
+    from sdhs.cli.compiling import compile_notice
+
+    def poke(x):
+        pass
+
+    @overload(poke)
+    def _poke(x):
+        ctypes.CFUNCTYPE(None)(lambda: signal.raise_signal(signal.SIGINT))()  # Ctrl-C inside the compile
+        return lambda x: x
+
+    @njit(cache=False)
+    def interrupted_kernel(x):
+        return poke(x) + 1.0
+
+    ran = []
+    with pytest.raises(KeyboardInterrupt):
+        with compile_notice("this test"):
+            interrupted_kernel(1.0)
+            ran.append(True)
+    assert ran == [] and len(interrupted_kernel.signatures) == 1  # compiled, never run
+    err = capsys.readouterr().err.splitlines()
+    assert any(line.startswith("interrupt: stopping once ")
+               and line.endswith("interrupted_kernel has compiled (a compile cannot be interrupted)") for line in err)
+    assert err[-1].startswith("compiled 1 kernel in ")
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler restored
+    with pytest.raises(KeyboardInterrupt):  # outside a compile a Ctrl-C is raised where it comes
+        with compile_notice("this test"):
+            signal.raise_signal(signal.SIGINT)
+            ran.append(True)
+    assert ran == []
+
+
 def test_a_port_the_virtual_box_cannot_bind_names_its_option(capsys):
     import errno
     import socket
