@@ -6,7 +6,8 @@ Cases: `--fault jitter=2` (every datagram of the sample and location links 0..2 
 seeded sequence in every run; the runs differ in their real timing) and `--fault stall=30@4` (the
 DCU's loop paused 30 ms at 4 s, after capture at about 3.58 s), each with `hil.passivity` observer
 (the default) and controller. Runs of 6 s; SDHS_BENCH_HAZARD_RUNS runs per case (default 20,
-about 15 s each on 2 cores: 80 runs take 20 min)."""
+about 15 s each on 2 cores: 80 runs take 20 min); SDHS_BENCH_HAZARD_CASES=WORD runs only the cases
+whose "fault / mode" name contains WORD (e.g. `stall`)."""
 
 from __future__ import annotations
 
@@ -44,7 +45,10 @@ def run() -> dict:
     n = int(os.environ.get("SDHS_BENCH_HAZARD_RUNS", "20"))
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
+        pick = os.environ.get("SDHS_BENCH_HAZARD_CASES", "")
         for fault, mode in CASES:
+            if pick not in f"{fault} / {mode}":
+                continue
             rows = []
             for i in range(n):
                 rows.append(_one(Path(tmp) / f"{fault}-{mode}-{i}", fault, mode, seed=i))  # run.seed: the sensor's noise

@@ -173,6 +173,26 @@ def _stop_respects_the_mechanism(s):
     return stop
 
 
+def _dcu_frozen_with_the_stop(s, out):
+    """The DCU froze its bodies when the SCU's safe stop began (or before it, on a fault of its
+    own), and its loop energy E_loop stayed as it was from then on: no spurious runaway."""
+    dcu = s["distributed"]["ends"]["dcu"]
+    t_stop = s["distributed"]["safe_stop"]["t_stop_s"]
+    assert dcu["frozen"] and dcu["t_freeze"] <= t_stop + 0.01, (dcu, t_stop)
+    assert s["hil"]["runaway"] is None, s["hil"]["runaway"]
+    t, e_loop = _columns(out, "t", "E_loop")
+    after = e_loop[t > dcu["t_freeze"] + 0.002]
+    assert after.size > 100 and np.all(after == after[0]), (after.min(), after.max())
+    assert s["hil"]["passivity"]["removed_J"] == 0.0  # observer: nothing removed after the freeze either
+
+
+def _columns(out, *names):
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(out / "telemetry.parquet", columns=list(names))
+    return [table.column(n).to_numpy() for n in names]
+
+
 @pytest.mark.parametrize("fault, t_fault", [("outage=0.05@2.5", 2.5), ("kill-dcu@2.5", 2.5)])
 def test_link_fault_after_capture_holds_unloads_and_stays_holding_the_latched_mechanism(tmp_path, fault, t_fault):
     p, s = _hil(tmp_path, "--duration", "5", *CAPTURED, "--fault", fault)
@@ -186,6 +206,9 @@ def test_link_fault_after_capture_holds_unloads_and_stays_holding_the_latched_me
     assert stop["wrench_last"]["F_N"] <= 30.0 and stop["wrench_last"]["M_N_m"] <= 30.0, stop
     assert stop["t_parking_s"] is None  # it never pulled the latched mechanism home
     assert p.returncode == 1
+    if not fault.startswith("kill-dcu"):
+        assert s["distributed"]["ends"]["dcu"]["froze_for_scu"]
+        _dcu_frozen_with_the_stop(s, tmp_path)
 
 
 @pytest.mark.parametrize("fault", ["nan-sample@2.5", "saturate@2.5"])
@@ -206,6 +229,7 @@ def test_fault_in_contact_before_capture_unloads_then_retracts_and_parks(tmp_pat
     assert [n for _, n in stop["states"]] == ["holding", "unloading", "retracting", "parking"], stop["states"]
     assert stop["action"] == "parked" and "retracted and parked" in s["verdict"]
     assert s["distributed"]["platform_final_state"] == "settled"
+    _dcu_frozen_with_the_stop(s, tmp_path)
 
 
 def test_duplicate_and_corrupt_locations_through_capture_keep_the_legs_inside_the_stroke(tmp_path):
@@ -306,6 +330,8 @@ def test_a_dcu_stall_after_capture_trips_the_watchdog_and_the_scu_stops_safely(t
     assert [n for _, n in stop["states"]] == ["holding", "unloading", "retracting", "held"], stop["states"]
     assert stop["contact_seen"] and stop["unloaded"] and stop["t_parking_s"] is None
     assert p.returncode == 1
+    assert d["ends"]["dcu"]["froze_for_scu"]
+    _dcu_frozen_with_the_stop(s, tmp_path)
 
 
 def test_a_sample_delay_beyond_the_watchdog_freezes_the_dcu_and_the_scu_unloads_on_its_own_samples(tmp_path):
@@ -326,7 +352,8 @@ def test_a_sample_delay_beyond_the_watchdog_freezes_the_dcu_and_the_scu_unloads_
     assert d["e2e_delay"]["stats_ns"]["max"] >= 25e6
     f0 = s["faults"][0]
     assert f0["source"] == "dcu" and "sensor link: no valid sample" in f0["reason"] and 2.518 <= f0["t"] <= 2.53, s["faults"]
-    assert d["ends"]["dcu"]["frozen"]
+    assert d["ends"]["dcu"]["frozen"] and not d["ends"]["dcu"]["froze_for_scu"]  # its own watchdog, first
+    _dcu_frozen_with_the_stop(s, tmp_path)
     stop = _stop_respects_the_mechanism(s)
     assert stop["contact_seen"] and stop["unloaded"] and stop["t_parking_s"] is None, stop
     assert p.returncode == 1

@@ -6,7 +6,9 @@ realtime: the newest that has arrived). A NaN or saturated sample latches a sens
 DCU freezes the virtual bodies (stops integrating) and sends ``dcu_state = 1`` (frozen), on
 which the SCU stops safely. So does a runaway (:func:`sdhs.units.dcu.runaway_check`: a load of
 the measured wrench or the loop's energy ``E_loop`` beyond ``hil.limits``), checked each tick on
-the values the in-process loop checks in the same tick. It also records the rows of the in-process loop's DCU columns (the
+the values the in-process loop checks in the same tick. When the SCU stops safely for a fault of
+its own (the rig's samples relay its commands' ``FLAG_STOPPING``) or the platform parks, the DCU
+freezes the bodies too: the platform follows them no more. It also records the rows of the in-process loop's DCU columns (the
 dynamics' columns, the energy observer ``E_loop``, ``dcu_active``) and the passivity
 controller's ``E_pc``, ``alpha_pc``, ``P_pc`` (``hil.passivity``: the same kernels, in the same
 tick, as the in-process loop).
@@ -40,7 +42,8 @@ from sdhs.model import Model, make_data
 from sdhs.model.model import DST_ALPHA_PC, DST_E_PC, DST_F_PC, DST_P_PC
 from sdhs.net import packets
 from sdhs.net import wire
-from sdhs.net.sample import NSAMPLE, SAMPLE_SCHEMA, SM_CODE, SM_P, SM_R, SM_REL, SM_SENSOR, SM_W, SOURCE_DCU, SOURCE_RIG
+from sdhs.net.sample import (NSAMPLE, SAMPLE_SCHEMA, SM_CODE, SM_P, SM_R, SM_REL, SM_SCU_STOPPING, SM_SENSOR, SM_STATE, SM_W,
+                             SOURCE_DCU, SOURCE_RIG)
 from sdhs.net.sequence import health_columns
 from sdhs.sensor.ft_sensor import SAT_ANY
 from sdhs.telemetry.recorder import StreamRecorder
@@ -54,6 +57,8 @@ STATE_DONE = 2
 FLAG_DONE = 2
 STALE_NS = 50_000_000
 PHASE_NS = 300_000  #: realtime: the DCU's ticks are released this long after the rig's
+#: platform states in which the platform follows the DCU's locations no more (it parks or has parked)
+NOT_FOLLOWING = (packets.PlatformState.PARKING, packets.PlatformState.SETTLED, packets.PlatformState.FAULT)
 
 DCU_HEAD = ["k", "E_loop", "dcu_active", "dcu_state"]  #: dcu_state: STATE_TRACKING or STATE_FROZEN
 PC_COLUMNS = ["E_pc", "alpha_pc", "P_pc", "F_pc_S_x", "F_pc_S_y", "F_pc_S_z"]  #: the passivity controller's (sdhs.loops.hil.HIL_ROW)
@@ -138,7 +143,7 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
     line = DelayLine("location", faults, packets.LOCATION.size, int(round(dt * 1e9)), sock, seed=23456, log=log)
     stalls = Stalls(faults, "dcu", dt, log)
     st = {"code": 0, "end": "completed", "steps": 0, "e_loop": 0.0, "active": False, "frozen": False,
-          "t_freeze": None, "sent": 0, "t_last_tick": 0.0, "caught_up": 0, "runaway": None}
+          "t_freeze": None, "froze_for_scu": False, "sent": 0, "t_last_tick": 0.0, "caught_up": 0, "runaway": None}
     t_origin = [0]
     warm_dcu(m)  # compile (or load) the kernels before 'ready': the first tick must not wait for numba
     tick = entry_point(dcu_tick, m, d, 0, 0.0)  # typed once (sdhs.units.entry)
@@ -241,6 +246,13 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
                     st["frozen"] = True
                     st["t_freeze"] = t
                     log.add(t, "sensor: NaN sample; bodies frozen" if bad else "sensor: saturated sample; bodies frozen")
+                elif not st["frozen"] and (v[SM_SCU_STOPPING] != 0.0 or int(v[SM_STATE]) in NOT_FOLLOWING):
+                    # the SCU stops safely (or the platform parks on its own fault): integrating on
+                    # against a platform that follows no more would only book energy into E_loop
+                    st["frozen"] = True
+                    st["t_freeze"] = t
+                    st["froze_for_scu"] = True
+                    log.alarm(t, "the SCU is stopping safely, the platform follows no more; bodies frozen")
             # the energy observer and the row of tick k-1 (the in-process loop's order)
             if got and st["active"] and not st["frozen"]:
                 power(m, d, rel)

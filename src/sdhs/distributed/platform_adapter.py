@@ -18,6 +18,7 @@ from sdhs.distributed.links import WATCHDOG_PERIODS, ArrayDecoder, CommandMessag
 STALE_NS = 50_000_000  #: a command older than this is dropped (realtime)
 FLAG_RESET = 1  #: command flag: reset latched faults (legs at rest)
 FLAG_END = 2  #: command / location flag: the run is over, the unit ends
+FLAG_STOPPING = 4  #: command flag: the SCU is stopping safely and follows the DCU's locations no more
 
 
 class PlatformAdapter:
@@ -36,6 +37,7 @@ class PlatformAdapter:
         self.last = None  #: the last command that drives the legs (None before the first)
         self._applied = CommandMessage()  # its copy: the link's message object holds the newest datagram
         self.end_reason = ""
+        self.scu_stopping = False  #: a valid command has said that the SCU is stopping safely
         self.status_sent = 0
         self._buf = bytearray(packets.STATUS.size)
         self._buf_u8 = np.frombuffer(self._buf, dtype=np.uint8)
@@ -55,6 +57,8 @@ class PlatformAdapter:
             if self.rx.tripped and not self.sm.fault_bits & packets.FaultBits.COMMAND_TIMEOUT:
                 self.sm.latch(packets.FaultBits.COMMAND_TIMEOUT, t, f"command link: no valid command for {self.rx.watchdog_periods} periods")
         if m is not None:
+            if m.flags & FLAG_STOPPING:
+                self.scu_stopping = True
             if m.flags & FLAG_END:
                 self.end_reason = "end of run (SCU)"
                 return None, True

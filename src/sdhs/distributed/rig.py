@@ -42,7 +42,7 @@ from sdhs.model import Model, make_data, scenario_of
 from sdhs.model.model import RIG_LEGDOT, RIG_LEGS, RIG_SENSOR, RWS_REL
 from sdhs.net import packets
 from sdhs.net import wire
-from sdhs.net.sample import NSAMPLE, SAMPLE_SCHEMA, SM_P, SM_R, SM_REL, SM_W, SOURCE_RIG
+from sdhs.net.sample import NSAMPLE, SAMPLE_SCHEMA, SM_P, SM_R, SM_REL, SM_SCU_STOPPING, SM_W, SOURCE_RIG
 from sdhs.net.sequence import health_columns
 from sdhs.platform.leg_commands import location_to_leg_commands
 from sdhs.platform.limits import LIM_LENGTH_MAX, LIM_LENGTH_MIN, LIM_SPEED_MAX, LS_CMD, LS_V, LS_Y
@@ -271,6 +271,7 @@ def run_rig(scenario_path, host: str, port: int, dcu_addr, scu_addr, pacing: str
         sample[SM_P : SM_P + 3] = d.rig_p
         sample[SM_R : SM_R + 9] = d.rig_R.ravel()
         sample[SM_REL : SM_REL + 12] = d.rws[RWS_REL : RWS_REL + 12]
+        sample[SM_SCU_STOPPING] = 1.0 if adapter.scu_stopping else 0.0
         now = time.monotonic_ns()
         frame = packer.pack(k, now, now, sample)
         line.release(now)  # the held-back samples now due (delay, jitter)

@@ -23,6 +23,7 @@ from sdhs._kernel_cache import freeze_kernels
 from sdhs.distributed.faults import FaultLog, Stalls
 from sdhs.distributed.health import UnitHealth
 from sdhs.distributed.links import ArrayDecoder, LinkReceiver, LocationMessage, StatusMessage, sample_message
+from sdhs.distributed.platform_adapter import FLAG_STOPPING
 from sdhs.distributed.safety import SafeStop
 from sdhs.distributed.unit import (
     EXTRA_TICKS,
@@ -279,6 +280,7 @@ def run_scu(scenario_path, host: str, port: int, status_port: int, rig_addr, pac
                 park(t, "DCU froze the virtual bodies (a sensor fault or a runaway)")
         if stop.stopping:
             mode, lflags = stop_tick(t, valid, f, mm)
+            flags |= FLAG_STOPPING  # the rig's samples tell the DCU, which freezes its bodies
         else:
             if msg is not None:
                 if have_q[0]:

@@ -24,6 +24,7 @@ SAMPLE = Layout("net.sample", [
     Block("rig_p", 3, "m", "G", "the actual plate position p_GP_G"),
     Block("rig_R", 9, "-", "G", "the actual plate orientation R_GP (row-major)"),
     Block("rel", 12, "-", "G", "B relative to G: p_GB_G, v_GB_G, w_GB_G, R_GB p_BP_B"),
+    scalar("scu_stopping", "-", "1 from the first command saying the SCU is stopping safely (it follows the DCU no more)"),
 ])
 SAMPLE_COLUMNS = SAMPLE.columns()
 NSAMPLE = SAMPLE.size
@@ -37,3 +38,4 @@ SM_W = SAMPLE.at("w_meas")
 SM_P = SAMPLE.at("rig_p")
 SM_R = SAMPLE.at("rig_R")
 SM_REL = SAMPLE.at("rel")
+SM_SCU_STOPPING = SAMPLE.at("scu_stopping")
