@@ -92,6 +92,25 @@ def test_lockstep_equals_in_process_run_with_the_passivity_controller(tmp_path):
     assert got["max_alpha_N_s_per_m"] == pytest.approx(ref["max_alpha_N_s_per_m"], rel=1e-12)
 
 
+def test_units_started_as_commands_run_as_the_forked_ones(lockstep_run, tmp_path):
+    """`sdhs hil` forks its units (their kernels loaded); started as their own `sdhs rig|scu|dcu`
+    commands, as on separate machines, the lockstep run is the same bit for bit."""
+    from sdhs.config.loader import load_scenario
+    from sdhs.distributed.supervisor import run_distributed
+    from sdhs.telemetry.parquet import read_telemetry
+
+    out, p, summary = lockstep_run
+    spec = load_scenario(str(out / "scenario.yaml"))
+    res = run_distributed(spec, tmp_path, pacing="lockstep", launch="exec")
+    assert res.summary["distributed"]["exit_codes"] == {"rig": 0, "scu": 0, "dcu": 0}
+    forked, execd = read_telemetry(out / "telemetry.parquet"), read_telemetry(tmp_path / "telemetry.parquet")
+    assert list(forked) == list(execd)
+    for c in forked:
+        np.testing.assert_array_equal(execd[c], forked[c], err_msg=c)
+    with pytest.raises(ValueError, match="launch: 'fork' or 'exec'"):
+        run_distributed(spec, tmp_path / "x", launch="spawn")
+
+
 def test_lockstep_summary_links_and_exit(lockstep_run):
     out, p, summary = lockstep_run
     # the paper requires capture, which 1.2 s does not reach: exit 1 with that reason, no faults

@@ -30,10 +30,10 @@ from pathlib import Path
 import numpy as np
 
 from sdhs.config.loader import scenario_yaml
-from sdhs.distributed.dcu import PC_COLUMNS, warm_dcu
+from sdhs.distributed.dcu import PC_COLUMNS, run_dcu, warm_dcu
 from sdhs.distributed.faults import describe_fault, fault_arg
-from sdhs.distributed.rig import rig_mechanism_columns, warm_rig
-from sdhs.distributed.scu import warm_scu
+from sdhs.distributed.rig import rig_mechanism_columns, run_rig, warm_rig
+from sdhs.distributed.scu import run_scu, warm_scu
 from sdhs.distributed.unit import READY_TIMEOUT_S
 from sdhs.dynamics import outputs
 from sdhs.loops import hil as hil_loop
@@ -109,6 +109,7 @@ class HilRunOutcome:
 
 
 def _spawn(args: list[str], log_path: Path) -> subprocess.Popen:
+    """Start a unit as its own command, `sdhs UNIT ARGS` (launch="exec"), in a session of its own."""
     log = open(log_path, "wb")
     try:
         return subprocess.Popen(
@@ -117,6 +118,94 @@ def _spawn(args: list[str], log_path: Path) -> subprocess.Popen:
         )
     finally:
         log.close()
+
+
+#: the `sdhs rig|scu|dcu` option of each runner argument (launch="exec")
+_OPTIONS = {"scenario_path": "--scenario", "host": "--host", "pacing": "--pacing", "record_path": "--record",
+            "final_path": "--final", "rt_priority": "--rt-priority", "port": "--port", "dcu_addr": "--dcu",
+            "scu_addr": "--scu", "scu_sample_addr": "--scu-sample", "status_port": "--status-port",
+            "sample_port": "--sample-port", "rig_addr": "--rig", "publish_port": "--publish-port"}
+
+
+def _unit_args(name: str, kwargs: dict) -> list[str]:
+    """The command line `sdhs NAME ...` that runs a unit with the runner arguments ``kwargs``."""
+    args = [name]
+    for key, value in kwargs.items():
+        if key == "faults":
+            for f in value:
+                args += ["--fault", fault_arg(f)]
+        elif key == "wait_for_go":
+            if value:
+                args.append("--wait-go")
+        else:
+            args += [_OPTIONS[key], f"{value[0]}:{value[1]}" if isinstance(value, tuple) else str(value)]
+    return args
+
+
+class ForkedUnit:
+    """A unit forked from this process (launch="fork"): it starts with the modules imported and
+    the kernels loaded here (a unit started as a command spends about 2 s of CPU importing them).
+    The child runs ``runner(**kwargs)`` in a session of its own, stdin and stdout pipes to this
+    process (the 'ready' / 'go' lines), stderr to ``log_path``, and exits with its code (1 and the
+    traceback in the log on an exception); it never returns into this process's code. Offers the
+    part of subprocess.Popen the supervisor uses: pid, stdin, stdout, returncode, poll, wait."""
+
+    def __init__(self, runner, kwargs: dict, log_path: Path):
+        r_in, w_in = os.pipe()
+        r_out, w_out = os.pipe()
+        log_fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        pid = os.fork()
+        if pid == 0:  # the unit
+            code = 1
+            try:
+                os.setsid()
+                os.dup2(r_in, 0)
+                os.dup2(w_out, 1)
+                os.dup2(log_fd, 2)
+                for fd in (r_in, w_in, r_out, w_out, log_fd):
+                    os.close(fd)
+                signal.signal(signal.SIGINT, signal.default_int_handler)
+                signal.signal(signal.SIGTERM, signal.SIG_DFL)
+                sys.stdin = open(0, "r", closefd=False)
+                sys.stdout = open(1, "w", closefd=False)
+                sys.stderr = open(2, "w", closefd=False)
+                code = int(runner(**kwargs) or 0)
+            except SystemExit as e:
+                code = e.code if isinstance(e.code, int) else 1
+            except BaseException:
+                import traceback
+
+                traceback.print_exc()
+            finally:
+                try:
+                    sys.stdout.flush()
+                    sys.stderr.flush()
+                finally:
+                    os._exit(code)
+        os.close(r_in)
+        os.close(w_out)
+        os.close(log_fd)
+        self.pid = pid
+        self.stdin = os.fdopen(w_in, "wb")
+        self.stdout = os.fdopen(r_out, "rb")
+        self.returncode = None
+
+    def poll(self):
+        if self.returncode is None:
+            pid, status = os.waitpid(self.pid, os.WNOHANG)
+            if pid == self.pid:
+                self.returncode = os.waitstatus_to_exitcode(status)
+        return self.returncode
+
+    def wait(self, timeout: float | None = None) -> int:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while self.poll() is None:
+            if deadline is not None and time.monotonic() >= deadline:
+                raise subprocess.TimeoutExpired(f"unit {self.pid}", timeout)
+            time.sleep(0.01)
+        return self.returncode
 
 
 def _wait_ready(procs: dict, timeout_s: float) -> None:
@@ -136,7 +225,7 @@ def _wait_ready(procs: dict, timeout_s: float) -> None:
                     del pending[name]
 
 
-def _stop(p: subprocess.Popen, timeout_s: float) -> int:
+def _stop(p, timeout_s: float) -> int:
     if p.poll() is None:
         try:
             p.wait(timeout=timeout_s)
@@ -151,8 +240,13 @@ def _stop(p: subprocess.Popen, timeout_s: float) -> int:
 
 def run_distributed(spec, out_dir: Path, pacing: str = "lockstep", faults: list[dict] | None = None,
                     monitor: bool = False, host: str = "127.0.0.1", quiet: bool = True, rt_priority: int = 0,
-                    monitor_wait_s: float = 0.0) -> HilRunOutcome:
-    """Run a scenario (a validated Scenario) through the three unit processes; write the results folder."""
+                    monitor_wait_s: float = 0.0, launch: str = "fork") -> HilRunOutcome:
+    """Run a scenario (a validated Scenario) through the three unit processes; write the results folder.
+
+    ``launch``: "fork" (the units forked from this process, its kernels loaded) or "exec" (each
+    unit its own `sdhs rig|scu|dcu` command, as on separate machines)."""
+    if launch not in ("fork", "exec"):
+        raise ValueError(f"launch: 'fork' or 'exec' (got {launch!r})")
     faults = list(faults or [])
     out_dir = Path(out_dir)
     units_dir = out_dir / "units"
@@ -161,29 +255,29 @@ def run_distributed(spec, out_dir: Path, pacing: str = "lockstep", faults: list[
     scen_path.write_text(scenario_yaml(spec))
     # build here first: compiles (and caches) the kernels once, and gives row 0 and the summary
     m = build_model(spec, hil=True)
-    for warm in (warm_dcu, warm_scu, warm_rig):  # one compile here, then the units load the cache
+    for warm in (warm_dcu, warm_scu, warm_rig):  # one compile here; forked units have the kernels, commands load the cache
         warm(m)
     initial_row(m)
     ports = free_udp_ports(8, host)
     p_rig, p_dcu, p_scu, p_status, pub_dcu, pub_scu, pub_rig, p_scu_sample = ports
-    fault_args = []
-    for f in faults:
-        fault_args += ["--fault", fault_arg(f)]
-    common = ["--scenario", str(scen_path), "--pacing", pacing, "--host", host, "--wait-go", "--rt-priority", str(int(rt_priority))]
+    units = {  # each unit's runner and its arguments beyond the common ones
+        "rig": (run_rig, {"port": p_rig, "dcu_addr": (host, p_dcu), "scu_addr": (host, p_status),
+                          "scu_sample_addr": (host, p_scu_sample), "publish_port": pub_rig}),
+        "scu": (run_scu, {"port": p_scu, "status_port": p_status, "sample_port": p_scu_sample, "rig_addr": (host, p_rig),
+                          "publish_port": pub_scu}),
+        "dcu": (run_dcu, {"port": p_dcu, "scu_addr": (host, p_scu), "publish_port": pub_dcu}),
+    }
     procs = {}
     monitor_proc = None
     t_start = time.monotonic()
     steal0 = host_steal_s()
     try:
-        procs["rig"] = _spawn(["rig", *common, "--port", str(p_rig), "--dcu", f"{host}:{p_dcu}", "--scu", f"{host}:{p_status}",
-                               "--scu-sample", f"{host}:{p_scu_sample}", "--record", str(units_dir / "rig.arrows"), "--final", str(units_dir / "rig.json"),
-                               "--publish-port", str(pub_rig), *fault_args], units_dir / "rig.log")
-        procs["scu"] = _spawn(["scu", *common, "--port", str(p_scu), "--status-port", str(p_status), "--sample-port", str(p_scu_sample), "--rig", f"{host}:{p_rig}",
-                               "--record", str(units_dir / "scu.arrows"), "--final", str(units_dir / "scu.json"),
-                               "--publish-port", str(pub_scu), *fault_args], units_dir / "scu.log")
-        procs["dcu"] = _spawn(["dcu", *common, "--port", str(p_dcu), "--scu", f"{host}:{p_scu}",
-                               "--record", str(units_dir / "dcu.arrows"), "--final", str(units_dir / "dcu.json"),
-                               "--publish-port", str(pub_dcu), *fault_args], units_dir / "dcu.log")
+        for name, (runner, own) in units.items():
+            kwargs = {"scenario_path": scen_path, "host": host, "pacing": pacing, "record_path": units_dir / f"{name}.arrows",
+                      "final_path": units_dir / f"{name}.json", "faults": faults, "wait_for_go": True,
+                      "rt_priority": int(rt_priority), **own}
+            log = units_dir / f"{name}.log"
+            procs[name] = ForkedUnit(runner, kwargs, log) if launch == "fork" else _spawn(_unit_args(name, kwargs), log)
         _wait_ready(procs, READY_TIMEOUT_S)
         if monitor:
             from sdhs.monitor import start_monitor_process  # the monitor is a layer above
@@ -210,8 +304,9 @@ def run_distributed(spec, out_dir: Path, pacing: str = "lockstep", faults: list[
                 break
             now = time.monotonic_ns()
             if kill_at is not None and killed is None and now >= kill_at:
+                t_sent = time.monotonic_ns()  # the kill's time: this process may run late after it
                 os.killpg(procs["dcu"].pid, signal.SIGKILL)
-                killed = (time.monotonic_ns() - t0) / 1e9
+                killed = (t_sent - t0) / 1e9
             # wake rarely (each wake-up of this process on the units' CPUs costs them cache), but
             # on time for a pending kill
             nap = SUPERVISE_POLL_S if kill_at is None or killed is not None else min(SUPERVISE_POLL_S, max(0.0, (kill_at - now) * 1e-9))
