@@ -246,21 +246,28 @@ def test_ctrl_c_inside_a_compile_stops_the_command_when_the_compile_ends(capsys)
         return poke(x) + 1.0
 
     ran = []
-    with pytest.raises(KeyboardInterrupt):
+    outer = signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a command (a background job ignores it)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            with compile_notice("this test"):
+                interrupted_kernel(1.0)
+                ran.append(True)
+        assert ran == [] and len(interrupted_kernel.signatures) == 1  # compiled, never run
+        err = capsys.readouterr().err.splitlines()
+        assert any(line.startswith("interrupt: stopping once ")
+                   and line.endswith("interrupted_kernel has compiled (a compile cannot be interrupted)") for line in err)
+        assert err[-1].startswith("compiled 1 kernel in ")
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler restored
+        with pytest.raises(KeyboardInterrupt):  # outside a compile a Ctrl-C is raised where it comes
+            with compile_notice("this test"):
+                signal.raise_signal(signal.SIGINT)
+                ran.append(True)
+        assert ran == []
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # an ignored Ctrl-C stays ignored
         with compile_notice("this test"):
-            interrupted_kernel(1.0)
-            ran.append(True)
-    assert ran == [] and len(interrupted_kernel.signatures) == 1  # compiled, never run
-    err = capsys.readouterr().err.splitlines()
-    assert any(line.startswith("interrupt: stopping once ")
-               and line.endswith("interrupted_kernel has compiled (a compile cannot be interrupted)") for line in err)
-    assert err[-1].startswith("compiled 1 kernel in ")
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler restored
-    with pytest.raises(KeyboardInterrupt):  # outside a compile a Ctrl-C is raised where it comes
-        with compile_notice("this test"):
-            signal.raise_signal(signal.SIGINT)
-            ran.append(True)
-    assert ran == []
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, outer)
 
 
 def test_a_port_the_virtual_box_cannot_bind_names_its_option(capsys):

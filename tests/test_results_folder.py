@@ -67,6 +67,12 @@ def _cpu_s(pid):
         return 0.0
 
 
+def _ctrl_c_default():
+    """In the command's process before it starts: SIGINT as in a terminal's foreground job (a
+    test suite started in the background inherits it ignored, and a command keeps it so)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_exits_130_and_leaves_out_as_it_was(tmp_path):
     out = tmp_path / "r"
     assert main(["run", "free-flight-example", "--out", str(out), *SHORT]) == 0
@@ -81,7 +87,7 @@ def test_ctrl_c_exits_130_and_leaves_out_as_it_was(tmp_path):
     # a long run (1e8 steps): interrupted once it has spent its imports' CPU time and 1.5 s more
     p = subprocess.Popen([sys.executable, "-m", "sdhs", "run", "free-flight-example", "--out", str(out), "-q",
                           "--set", "run.duration=100000", "--set", "run.record_every=10000"],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, preexec_fn=_ctrl_c_default)
     # its stderr read as it comes: a command that has to compile kernels first (another test
     # process may be compiling them into the shared cache right now) says so, and is interrupted
     # in its run, after "compiled N kernels"; a Ctrl-C inside numba's compile is not this test's
@@ -121,7 +127,7 @@ def test_ctrl_c_exits_130_and_leaves_out_as_it_was(tmp_path):
 def test_ctrl_c_stops_a_distributed_run_and_writes_nothing(tmp_path):
     out = tmp_path / "h"
     p = subprocess.Popen([sys.executable, "-m", "sdhs", "hil", "paper", "--out", str(out)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, preexec_fn=_ctrl_c_default)
     deadline = time.monotonic() + 300
     stage = tmp_path / f".h.partial-{p.pid}"
     while p.poll() is None and time.monotonic() < deadline:  # the units have started

@@ -64,7 +64,8 @@ def compile_notice(what: str = "this command", about: str = "30-90 s"):
 
     listener = _Listener()
     previous = None
-    if threading.current_thread() is threading.main_thread():  # only the main thread sets handlers
+    # only the main thread sets handlers; an ignored SIGINT (a background job) stays ignored
+    if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
         previous = signal.getsignal(signal.SIGINT)
 
         def on_sigint(signum, frame):
@@ -73,8 +74,6 @@ def compile_notice(what: str = "this command", about: str = "30-90 s"):
                     listener.interrupted = True
                     print(f"interrupt: stopping once {listener.compiling} has compiled (a compile cannot be interrupted)",
                           file=sys.stderr, flush=True)
-                return
-            if previous is signal.SIG_IGN:
                 return
             if callable(previous):
                 previous(signum, frame)

@@ -193,6 +193,7 @@ class ForkedUnit:
         self.returncode = None
 
     def poll(self):
+        """The unit's exit code (negative: the signal that ended it), None while it runs."""
         if self.returncode is None:
             pid, status = os.waitpid(self.pid, os.WNOHANG)
             if pid == self.pid:
@@ -200,6 +201,7 @@ class ForkedUnit:
         return self.returncode
 
     def wait(self, timeout: float | None = None) -> int:
+        """Wait (at most ``timeout`` s; subprocess.TimeoutExpired after) for the unit to end; its exit code."""
         deadline = None if timeout is None else time.monotonic() + timeout
         while self.poll() is None:
             if deadline is not None and time.monotonic() >= deadline:
