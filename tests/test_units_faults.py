@@ -175,15 +175,16 @@ def _stop_respects_the_mechanism(s):
 
 def _dcu_frozen_with_the_stop(s, out):
     """The DCU froze its bodies when the SCU's safe stop began (or before it, on a fault of its
-    own), and its loop energy E_loop stayed as it was from then on: no spurious runaway."""
+    own), and its loop energy E_loop and the passivity controller's E_pc stayed as they were from
+    then on: no spurious runaway."""
     dcu = s["distributed"]["ends"]["dcu"]
     t_stop = s["distributed"]["safe_stop"]["t_stop_s"]
     assert dcu["frozen"] and dcu["t_freeze"] <= t_stop + 0.01, (dcu, t_stop)
     assert s["hil"]["runaway"] is None, s["hil"]["runaway"]
-    t, e_loop = _columns(out, "t", "E_loop")
-    after = e_loop[t > dcu["t_freeze"] + 0.002]
-    assert after.size > 100 and np.all(after == after[0]), (after.min(), after.max())
-    assert s["hil"]["passivity"]["removed_J"] == 0.0  # observer: nothing removed after the freeze either
+    t, e_loop, e_pc = _columns(out, "t", "E_loop", "E_pc")
+    for name, v in (("E_loop", e_loop), ("E_pc", e_pc)):
+        after = v[t > dcu["t_freeze"] + 0.002]
+        assert after.size > 100 and np.all(after == after[0]), (name, after.min(), after.max())
 
 
 def _columns(out, *names):
