@@ -90,7 +90,7 @@ def test_packet_loss_is_counted_and_survived(tmp_path):
     assert 60 <= lk["injected"]["dropped"] <= 180
     assert lk["lost"] >= lk["injected"]["dropped"] * 0.9
     _limits_ok(s)
-    skip_if_host_stalled(s, 10.0)
+    skip_if_host_stalled(s, 10.0, runaway_before=0.0)
     # 10 % random loss never makes 20 consecutive periods: no fault, the docking goes on
     assert s["faults"] == []
     assert s["hil"]["triggered"]
@@ -125,7 +125,7 @@ def test_reorder_is_counted_late_and_survived(tmp_path):
     n = lk["injected"]["reordered"]
     assert 25 <= n <= 100, lk
     _limits_ok(s)
-    skip_if_host_stalled(s, 10.0)  # a stall stops the run safely and the SCU early: the counts below need the whole run
+    skip_if_host_stalled(s, 10.0, runaway_before=0.0)  # a stall stops the run safely and the SCU early: the counts below need the whole run
     # each held-back location arrives after a newer one: dropped as late (a shorter stall can make
     # a few of them stale instead)
     assert n - 3 <= lk["late"] + lk["stale"] <= n + 3, lk
@@ -144,7 +144,7 @@ def test_end_to_end_delay_is_measured_and_alarms_above_the_assumed_delay(tmp_pat
     assert len(alarms) == 1 and alarms[0]["source"] == "rig" and alarms[0]["severity"] == 1, alarms
     assert "end-to-end delay" in alarms[0]["reason"] and "0.30 ms" in alarms[0]["reason"]
     # an alarm is not a fault: the run goes on
-    skip_if_host_stalled(s, 10.0)
+    skip_if_host_stalled(s, 10.0, runaway_before=0.0)
     assert s["faults"] == [] and s["hil"]["triggered"]
     _limits_ok(s)
     # and the rig recorded the delay of every applied command
@@ -241,7 +241,7 @@ def test_duplicate_and_corrupt_locations_through_capture_keep_the_legs_inside_th
     assert 60 <= inj["duplicated"] <= 250 and 60 <= inj["corrupted"] <= 250, inj
     _limits_ok(s)
     assert s["verdict"] != "unsafe" and s["distributed"]["safe_stop"]["mechanism_within_stroke"]
-    skip_if_host_stalled(s, 10.0)
+    skip_if_host_stalled(s, 10.0, runaway_before=0.0)
     assert s["faults"] == [] and s["hil"]["triggered"] and s["verdict"] == "ok", (s["faults"], s["verdict"])
 
 
@@ -279,8 +279,8 @@ def test_delay_jitter_and_a_short_scu_stall_are_applied_logged_and_survived(tmp_
     d = s["distributed"]
     assert s["verdict"] != "unsafe" and d["safe_stop"]["mechanism_within_stroke"]
     # each fault is below the watchdogs' 20 periods: a watchdog's fault is a host stall, which
-    # stops the run before the faults it shows
-    skip_if_host_stalled(s, 10.0)
+    # stops the run before the faults it shows; a runaway is one only before the first delay
+    skip_if_host_stalled(s, 10.0, runaway_before=0.3)
     assert [f["description"] for f in d["faults_injected"]] == [
         "delay 10 ms on the sample and location links from 0.3 s for 0.3 s",
         "jitter up to 3 ms on the sample and location links from 2.3 s", "stall of the SCU for 10 ms at 2.6 s"]
