@@ -181,17 +181,12 @@ def _dcu_frozen_with_the_stop(s, out):
     t_stop = s["distributed"]["safe_stop"]["t_stop_s"]
     assert dcu["frozen"] and dcu["t_freeze"] <= t_stop + 0.01, (dcu, t_stop)
     assert s["hil"]["runaway"] is None, s["hil"]["runaway"]
-    t, e_loop, e_pc = _columns(out, "t", "E_loop", "E_pc")
-    for name, v in (("E_loop", e_loop), ("E_pc", e_pc)):
-        after = v[t > dcu["t_freeze"] + 0.002]
+    from sdhs.telemetry.parquet import read_telemetry
+
+    d = read_telemetry(out / "telemetry.parquet")
+    for name in ("E_loop", "E_pc"):
+        after = d[name][d["t"] > dcu["t_freeze"] + 0.002]
         assert after.size > 100 and np.all(after == after[0]), (name, after.min(), after.max())
-
-
-def _columns(out, *names):
-    import pyarrow.parquet as pq
-
-    table = pq.read_table(out / "telemetry.parquet", columns=list(names))
-    return [table.column(n).to_numpy() for n in names]
 
 
 @pytest.mark.parametrize("fault, t_fault", [("outage=0.05@2.5", 2.5), ("kill-dcu@2.5", 2.5)])

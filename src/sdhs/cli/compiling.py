@@ -63,10 +63,10 @@ def compile_notice(what: str = "this command", about: str = "30-90 s"):
                     raise KeyboardInterrupt
 
     listener = _Listener()
-    previous = None
-    # only the main thread sets handlers; an ignored SIGINT (a background job) stays ignored
-    if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
-        previous = signal.getsignal(signal.SIGINT)
+    previous = signal.getsignal(signal.SIGINT) if threading.current_thread() is threading.main_thread() else None
+    if previous is signal.SIG_IGN:  # an ignored SIGINT (a background job) stays ignored
+        previous = None
+    if previous is not None:  # only the main thread sets handlers
 
         def on_sigint(signum, frame):
             if listener.depth > 0:  # inside a compile: stop when it ends (see the module's text)

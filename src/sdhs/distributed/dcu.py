@@ -190,6 +190,12 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
         send(k, t, STATE_DONE, FLAG_DONE)
         ex.request_stop()
 
+    def freeze(t, say, why):
+        """Stop integrating the bodies from time t; ``say`` (the fault log's add or alarm) logs why."""
+        st["frozen"] = True
+        st["t_freeze"] = t
+        say(t, why + "; bodies frozen")
+
     def record(k, code):
         """The row of tick k-1 (the in-process loop's order), after its integration."""
         if k % re == 0 or code != 0:
@@ -232,9 +238,7 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
             else:
                 msg = rx.poll()
                 if rx.tripped and not st["frozen"]:
-                    st["frozen"] = True
-                    st["t_freeze"] = t
-                    log.add(t, f"sensor link: no valid sample for {rx.watchdog_periods} periods; bodies frozen")
+                    freeze(t, log.add, f"sensor link: no valid sample for {rx.watchdog_periods} periods")
             if msg is not None:  # its values are in v already
                 got = True
                 take_sample()
@@ -243,16 +247,12 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
                 bad = not all_finite(d.w_meas)
                 sat = (int(v[SM_SENSOR]) & SAT_ANY) != 0
                 if (bad or sat) and not st["frozen"]:
-                    st["frozen"] = True
-                    st["t_freeze"] = t
-                    log.add(t, "sensor: NaN sample; bodies frozen" if bad else "sensor: saturated sample; bodies frozen")
+                    freeze(t, log.add, "sensor: NaN sample" if bad else "sensor: saturated sample")
                 elif not st["frozen"] and (v[SM_SCU_STOPPING] != 0.0 or int(v[SM_STATE]) in NOT_FOLLOWING):
                     # the SCU stops safely (or the platform parks on its own fault): integrating on
                     # against a platform that follows no more would only book energy into E_loop
-                    st["frozen"] = True
-                    st["t_freeze"] = t
                     st["froze_for_scu"] = True
-                    log.alarm(t, "the SCU is stopping safely, the platform follows no more; bodies frozen")
+                    freeze(t, log.alarm, "the SCU is stopping safely, the platform follows no more")
             # the energy observer and the row of tick k-1 (the in-process loop's order)
             if got and st["active"] and not st["frozen"]:
                 power(m, d, rel)
@@ -260,10 +260,8 @@ def run_dcu(scenario_path, host: str, port: int, scu_addr, pacing: str, record_p
             if st["active"] and not st["frozen"]:
                 rc = runaway(m, d.w_meas, st["e_loop"])
                 if rc != 0:  # a load or the loop's energy beyond its limit: freeze; the SCU stops safely
-                    st["frozen"] = True
-                    st["t_freeze"] = t
                     st["runaway"] = dict(describe_runaway(m, rc, d.w_meas, st["e_loop"]), t=t)
-                    log.add(t, st["runaway"]["reason"] + "; bodies frozen")
+                    freeze(t, log.add, st["runaway"]["reason"])
             record(k, code)
             if code != 0:
                 finish(k, t, code, f"rig end code {code}")

@@ -173,7 +173,7 @@ class ForkedUnit:
                 sys.stderr = open(2, "w", closefd=False)
                 code = int(runner(**kwargs) or 0)
             except SystemExit as e:
-                code = e.code if isinstance(e.code, int) else 1
+                code = 0 if e.code is None else e.code if isinstance(e.code, int) else 1
             except BaseException:
                 import traceback
 
